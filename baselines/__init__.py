@@ -1,0 +1,1 @@
+"""Classical planners: A*, OMPL sampling planners, APF and APF-RS."""

@@ -1,0 +1,1 @@
+"""The trapbench command line."""

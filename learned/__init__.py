@@ -1,0 +1,1 @@
+"""Learned planners: reward models, gymnasium environments, DRL agents and trainers."""
