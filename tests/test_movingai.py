@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +95,12 @@ def test_write_map_exact_text(tmp_path: Path) -> None:
     occ = np.array([[False, True, False], [True, False, False]])
     mai.write_map(occ, tmp_path / "a.map")
     assert (tmp_path / "a.map").read_text() == "type octile\nheight 2\nwidth 3\nmap\n.@.\n@..\n"
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "a.map").stat().st_mode & 0o777 == 0o666 & ~mask  # not the temp file's 0600
+    (tmp_path / "a.map").chmod(0o640)
+    mai.write_map(occ, tmp_path / "a.map")
+    assert (tmp_path / "a.map").stat().st_mode & 0o777 == 0o640  # an overwritten file keeps its mode
 
 
 def test_write_map_rejects_non_grids(tmp_path: Path) -> None:

@@ -66,6 +66,16 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
         raise TrapbenchError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
+def _file_mode(target: Path) -> int:
+    """Permission bits for a new file at ``target``: the old file's, else the umask's default."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def atomic_write(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and ``os.replace``: never a half-written file."""
     target = Path(path)
@@ -75,6 +85,7 @@ def atomic_write(path: str | os.PathLike[str], data: bytes) -> Path:
     except OSError as exc:
         raise TrapbenchError(f"{path}: cannot write: {exc.strerror or exc}") from None
     try:
+        os.chmod(tmp, _file_mode(target))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
