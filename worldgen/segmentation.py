@@ -1,0 +1,582 @@
+"""Region segmentation (paper §III-B, Algorithm 1): regions, ordered border parts, connectivity.
+
+Geometry (DESIGN.md, binding):
+
+* Regions are squares of side ``N`` laid with stride ``N - 1``, so neighbouring regions share one
+  row or column of cells; the last row/column of regions is clipped to the map. Region ``(a, b)``
+  covers rows ``[a(N-1), min(a(N-1)+N, H))`` and likewise for columns; its id is ``a * Rc + b``.
+  A 20×20 map with ``N = 6`` gives 4×4 = 16 regions.
+* A region's perimeter has four sides, walked clockwise from the top-left corner: top (left to
+  right), right (top to bottom), bottom (right to left), left (bottom to top). Each side is split
+  into ``λ`` parts, giving the ``4λ`` ordered borders ``k = side * λ + part`` (0-based; the paper's
+  border ``k + 1``). Corner cells: configuration A gives a corner to the side that *starts* there
+  going clockwise, configuration B to the side that *ends* there (paper Fig. 4: A puts the top-right
+  corner in border 3, B in border 2). Region ``(a, b)`` uses A when ``a + b`` is even, B otherwise
+  (the checkerboard of Fig. 5), so a side shared by two regions is the same cells in both.
+* A side's cells are split into ``λ`` parts by absolute position (sorted by row or column, part
+  ``p`` holds positions ``[p·n//λ, (p+1)·n//λ)`` of its ``n`` cells), so both regions sharing it
+  agree; the parts are then numbered in the region's clockwise order. A clipped side shorter than
+  ``λ`` has empty parts (they never connect to anything).
+* Every border part has one global node id; a part shared by two regions is one node. Horizontal
+  sides come first: the side on horizontal line ``a`` (``0 ≤ a ≤ Rr``) above region column ``b``
+  has parts ``(a·Rc + b)·λ + p``; then vertical sides: line ``b`` (``0 ≤ b ≤ Rc``) beside region row
+  ``a``: ``Hn + (a·(Rc+1) + b)·λ + p`` with ``Hn = (Rr+1)·Rc·λ``.
+
+Connectivity ``C(i, j, k)`` is 1 when a free cell of border ``k`` is reachable from a free cell of
+border ``j`` moving only inside region ``i`` with the grid's move rule (8-connected, no corner
+cutting, which for reachability is 4-connected labelling, see :mod:`worldgen.grid`); ``C(i, j, j)``
+is 1 when border ``j`` has a free cell. All regions are labelled in one ``scipy.ndimage.label``
+pass over the stacked region tiles; border touches are scattered into a (component × border) table.
+
+The border graph joins two nodes when ``C = 1`` between them in some region. It also joins two
+nodes that hold the same free cell: the cell where four regions meet lies on two different
+horizontal (or vertical) parts, one per pair of regions, and without this edge a path through that
+one cell would have no route. With it, the goal reachable from the start implies a route exists
+(the converse can fail when a part holds free cells of different components: Algorithm 1's table
+does not see which free cells of a part connect, the paper's reason for keeping parts small).
+
+The per-cell multiplier (DESIGN.md's Markov reading): for a free cell ``s`` of region ``i`` whose
+region does not hold the goal, ``k`` is the border part where the straight segment from the centre
+of ``s`` to the centre of the goal leaves the region (the perimeter cell holding the exit point;
+an exit point on a cell edge goes to the cell of larger index), and the multiplier is 1 when the
+component of ``s`` in region ``i`` touches ``k``. In the goal's region it is 1 when ``s`` is in the
+goal's component there. A cell in several regions takes the largest value; obstacles are 0. Only
+the connectivity tables and component labels feed it, never a path or a distance field.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Iterator, Sequence
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from .errors import ParameterError
+from .world import Cell
+
+# Labels each tile of a (K, N, N) stack separately: 4-connectivity inside a tile, none across tiles.
+_TILE_STRUCTURE = np.zeros((3, 3, 3), dtype=bool)
+_TILE_STRUCTURE[1] = ndimage.generate_binary_structure(2, 1)
+
+
+@dataclass(frozen=True)
+class SegmentationParams:
+    """Region side ``region`` (the paper's N, default 6) and parts per side ``parts`` (λ, default 2).
+
+    A region's side has ``region - 1`` cells of its own (corners go to one side), so ``parts`` may
+    be at most ``region - 1``.
+    """
+
+    region: int = 6
+    parts: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("region", "parts"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ParameterError(f"segmentation {name} must be an integer, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.region < 3:
+            raise ParameterError(f"segmentation region size N={self.region}: must be at least 3")
+        if self.parts < 1:
+            raise ParameterError(f"segmentation parts λ={self.parts}: must be at least 1")
+        if self.parts > self.region - 1:
+            raise ParameterError(f"segmentation parts λ={self.parts} is larger than a region side "
+                                 f"({self.region - 1} cells for N={self.region})")
+
+    @classmethod
+    def from_metadata(cls, metadata: dict | None, region: int | None = None, parts: int | None = None) -> "SegmentationParams":
+        """Parameters from explicit values, else a world's ``metadata["segmentation"]``, else the defaults."""
+        meta = (metadata or {}).get("segmentation") or {}
+        if not isinstance(meta, dict):
+            meta = {}
+        d = cls()
+        return cls(region=region if region is not None else meta.get("region", d.region),
+                   parts=parts if parts is not None else meta.get("parts", d.parts))
+
+
+@dataclass(frozen=True)
+class BorderPart:
+    """One ordered border of a region: its index ``k`` (clockwise, 0-based), global node id, cells (K, 2) in clockwise order."""
+
+    index: int
+    node: int
+    cells: np.ndarray
+
+
+@dataclass(frozen=True)
+class Region:
+    """A region: id, half-open ``rows``/``cols`` ranges, corner configuration and its 4λ borders."""
+
+    id: int
+    rows: tuple[int, int]
+    cols: tuple[int, int]
+    config: str
+    borders: list[BorderPart] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Pattern:
+    """Border layout of one region shape (h, w, config): index map and clockwise perimeter order."""
+
+    bmap: np.ndarray        # (N, N) int16, border index of each perimeter cell, -1 elsewhere
+    order_uv: np.ndarray    # (P, 2) perimeter cells in clockwise walk order
+    order_k: np.ndarray     # (P,) border index of each
+
+
+def _side_part_index(n: int, parts: int) -> np.ndarray:
+    """Part (by ascending position) of each of a side's ``n`` cells: positions [p·n//λ, (p+1)·n//λ)."""
+    bounds = (np.arange(parts + 1) * n) // parts
+    return np.searchsorted(bounds, np.arange(n), side="right") - 1
+
+
+def _pattern(h: int, w: int, config: str, parts: int, n_side: int) -> _Pattern:
+    """Compute the border layout of an ``h``×``w`` region in configuration A or B."""
+    # Clockwise walk of each side, corners at both ends: (u, v) tile coordinates.
+    walks = [
+        [(0, v) for v in range(w)],                   # top, left to right
+        [(u, w - 1) for u in range(h)],               # right, top to bottom
+        [(h - 1, v) for v in range(w - 1, -1, -1)],   # bottom, right to left
+        [(u, 0) for u in range(h - 1, -1, -1)],       # left, bottom to top
+    ]
+    bmap = np.full((n_side, n_side), -1, dtype=np.int16)
+    order_uv: list[tuple[int, int]] = []
+    order_k: list[int] = []
+    for side, walk in enumerate(walks):
+        own = walk[:-1] if config == "A" else walk[1:]   # A: keep the start corner; B: the end corner
+        n = len(own)
+        part_asc = _side_part_index(n, parts)
+        # Walk order is ascending position for top/right and descending for bottom/left.
+        ascending = side in (0, 1)
+        for q, (u, v) in enumerate(own):
+            pos = q if ascending else n - 1 - q
+            p = int(part_asc[pos])
+            k = side * parts + (p if ascending else parts - 1 - p)
+            bmap[u, v] = k
+            order_uv.append((u, v))
+            order_k.append(k)
+    return _Pattern(bmap, np.array(order_uv, dtype=np.int64).reshape(-1, 2), np.array(order_k, dtype=np.int64))
+
+
+class _RegionList(Sequence[Region]):
+    """The regions, built on access (a 1024² map has 40 000 of them; most callers need few)."""
+
+    def __init__(self, seg: "Segmentation") -> None:
+        self._seg = seg
+
+    def __len__(self) -> int:
+        return self._seg.num_regions
+
+    def __getitem__(self, i):  # type: ignore[override]
+        if isinstance(i, slice):
+            return [self._seg._region(j) for j in range(*i.indices(len(self)))]
+        i = int(i)
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(f"region {i} out of range")
+        return self._seg._region(i)
+
+    def __iter__(self) -> Iterator[Region]:
+        return (self._seg._region(j) for j in range(len(self)))
+
+
+class EntryMultiplier:
+    """The ``entry`` reading: the RS multiplier as a function of cell and entry border part.
+
+    ``table[i, u, v, j]`` is ``C(i, j, k)`` for the free cell at tile position ``(u, v)`` of region
+    ``i`` entered through its border ``j``, ``k`` being the exit part toward the goal (in the goal's
+    region: whether border ``j`` reaches the goal's component). :meth:`lookup` takes flat cell
+    indices and global entry node ids: the value is the largest over the (at most two) regions that
+    have the entry node as a border and hold the cell; an entry id < 0 (not entered any region yet)
+    or an entry node not bordering the cell's region falls back to the Markov multiplier.
+    """
+
+    def __init__(self, seg: "Segmentation", goal: Cell) -> None:
+        self.seg = seg
+        self.goal = goal
+        self.markov = seg.multiplier(goal)
+        lab = seg._labels
+        exit_k, goal_tile, goal_lab = seg._exit_parts(goal)
+        K, N, _ = lab.shape
+        nb = 4 * seg.params.parts
+        tab = seg.table.astype(bool)
+        # tab[i, j, k]: result[i, cell, j] = tab[i, j, exit_k[i, cell]]
+        ek = np.maximum(exit_k.reshape(K, N * N), 0)
+        res = tab[np.arange(K)[:, None], :, ek]                 # (K, N*N, nb): tab[i, :, ek] -> j axis last
+        if goal_tile.size:
+            touch = seg._touch
+            for i, gl in zip(goal_tile.tolist(), goal_lab.tolist()):
+                res[i] = touch[gl][None, :]
+        res &= (lab.reshape(K, N * N) > 0)[:, :, None]
+        self.table = res.reshape(K, N, N, nb).astype(np.uint8)
+
+    def lookup(self, flat: np.ndarray, entry: np.ndarray) -> np.ndarray:
+        """Multiplier (uint8) of landing on cells ``flat`` (row·W + col) having entered via node ``entry``."""
+        seg = self.seg
+        flat = np.asarray(flat, dtype=np.int64)
+        entry = np.asarray(entry, dtype=np.int64)
+        flat, entry = np.broadcast_arrays(flat, entry)
+        H, W = seg.shape
+        r, c = np.divmod(flat, W)
+        out = np.zeros(flat.shape, dtype=np.uint8)
+        found = np.zeros(flat.shape, dtype=bool)
+        valid_entry = (entry >= 0) & (entry < seg.num_nodes)
+        e = np.where(valid_entry, entry, 0)
+        for slot in range(2):
+            i = seg._node_regions[e, slot]
+            j = seg._node_index[e, slot]
+            ok = valid_entry & (i >= 0)
+            ii = np.where(ok, i, 0)
+            u = r - seg._r0[ii]
+            v = c - seg._c0[ii]
+            ok &= (u >= 0) & (u < seg._h[ii]) & (v >= 0) & (v < seg._w[ii])
+            val = self.table[ii, np.where(ok, u, 0), np.where(ok, v, 0), np.where(ok, j, 0)]
+            out = np.where(ok, np.maximum(out, val), out)
+            found |= ok
+        return np.where(found, out, self.markov.reshape(-1)[flat]).astype(np.uint8)
+
+
+class Segmentation:
+    """Region segmentation of one occupancy grid: regions, connectivity tables, border graph.
+
+    Attributes: ``params``, ``shape`` (H, W), ``grid_shape`` (Rr, Rc), ``num_regions``,
+    ``num_nodes``, ``table`` ((num_regions, 4λ, 4λ) uint8, the whole C(i, j, k)), ``connectivity``
+    (the same as a list of per-region matrices), ``node_of`` ((num_regions, 4λ) global node of each
+    border), ``regions`` (lazy list of :class:`Region`), ``border_graph`` (symmetric scipy CSR
+    adjacency over nodes) and ``goal`` (the goal given to :func:`segment`, if any).
+    """
+
+    def __init__(self, occ: np.ndarray, params: SegmentationParams, goal: Cell | None = None) -> None:
+        occ = np.asarray(occ, dtype=bool)
+        if occ.ndim != 2:
+            raise ParameterError(f"segmentation needs a 2-D occupancy grid, got shape {occ.shape}")
+        H, W = occ.shape
+        if H < 2 or W < 2:
+            raise ParameterError(f"segmentation needs a map of at least 2x2 cells, got {H}x{W}")
+        self.occ = occ
+        self.params = params
+        self.shape = (H, W)
+        N, lam = params.region, params.parts
+        s = N - 1
+        Rr, Rc = math.ceil((H - 1) / s), math.ceil((W - 1) / s)
+        self.grid_shape = (Rr, Rc)
+        K = Rr * Rc
+        self.num_regions = K
+        self.num_nodes = (Rr + 1) * Rc * lam + Rr * (Rc + 1) * lam
+        self._hn = (Rr + 1) * Rc * lam
+        a, b = np.divmod(np.arange(K), Rc)
+        self._a, self._b = a, b
+        self._r0, self._c0 = a * s, b * s
+        self._h = np.minimum(self._r0 + N, H) - self._r0
+        self._w = np.minimum(self._c0 + N, W) - self._c0
+        self._cfg_b = ((a + b) % 2).astype(bool)            # True: configuration B
+
+        # Border layouts, one per distinct region shape.
+        keys = np.stack([self._h, self._w, self._cfg_b.astype(np.int64)], axis=1)
+        uniq, self._class = np.unique(keys, axis=0, return_inverse=True)
+        self._class = self._class.reshape(-1)
+        self._patterns = [_pattern(int(h), int(w), "B" if cb else "A", lam, N) for h, w, cb in uniq]
+        self._bmaps = np.stack([p.bmap for p in self._patterns])   # (classes, N, N)
+
+        # Stacked tiles (cells beyond the map are obstacles), labelled in one pass.
+        pad = np.zeros((Rr * s + 1, Rc * s + 1), dtype=bool)
+        pad[:H, :W] = ~occ
+        tiles = np.lib.stride_tricks.sliding_window_view(pad, (N, N))[::s, ::s]
+        tiles = np.ascontiguousarray(tiles.reshape(K, N, N))
+        labels, nlab = ndimage.label(tiles, structure=_TILE_STRUCTURE)
+        self._labels = labels
+        self.num_components = int(nlab)
+
+        # Component x border touch table, then C per region = OR over its components of outer products.
+        nb = 4 * lam
+        touch = np.zeros((nlab + 1, nb), dtype=bool)
+        for ci, pat in enumerate(self._patterns):
+            regs = np.flatnonzero(self._class == ci)
+            lv = labels[regs][:, pat.order_uv[:, 0], pat.order_uv[:, 1]]      # (n_regs, P)
+            touch[lv.ravel(), np.tile(pat.order_k, len(regs))] = True
+        touch[0] = False
+        self._touch = touch
+        tile_max = labels.reshape(K, -1).max(axis=1)
+        ends = np.maximum.accumulate(tile_max)                      # last label of tiles 0..i
+        starts = np.concatenate([[1], ends[:-1] + 1])               # first label of tile i
+        nonempty = ends >= starts
+        table = np.zeros((K, nb, nb), dtype=np.uint8)
+        if nlab:
+            t = touch[1:].astype(np.uint8)
+            outer = t[:, :, None] & t[:, None, :]
+            table[nonempty] = np.bitwise_or.reduceat(outer, starts[nonempty] - 1, axis=0)
+        self.table = table
+        self._lab_start = starts
+
+        # Global node of every border of every region.
+        kk = np.arange(nb)
+        side, part = np.divmod(kk, lam)
+        asc = np.where(side < 2, part, lam - 1 - part)              # part index by ascending position
+        A, B = a[:, None], b[:, None]
+        hnode = lambda line, blk: (line * Rc + blk) * lam + asc     # noqa: E731
+        vnode = lambda blk, line: self._hn + (blk * (Rc + 1) + line) * lam + asc  # noqa: E731
+        self.node_of = np.where(side == 0, hnode(A, B),
+                       np.where(side == 1, vnode(A, B + 1),
+                       np.where(side == 2, hnode(A + 1, B), vnode(A, B)))).astype(np.int64)
+        # Reverse map: each node is a border of at most two regions.
+        flat_nodes = self.node_of.ravel()
+        order = np.argsort(flat_nodes, kind="stable")
+        sn = flat_nodes[order]
+        first = np.ones(len(sn), dtype=bool)
+        first[1:] = sn[1:] != sn[:-1]
+        slot = np.where(first, 0, 1)
+        self._node_regions = np.full((self.num_nodes, 2), -1, dtype=np.int64)
+        self._node_index = np.zeros((self.num_nodes, 2), dtype=np.int64)
+        self._node_regions[sn, slot] = order // nb
+        self._node_index[sn, slot] = order % nb
+
+        # Border graph: C = 1 pairs inside regions, plus nodes sharing a free cell.
+        ri, j, k = np.nonzero(np.triu(table, 1))
+        eu, ev = [self.node_of[ri, j]], [self.node_of[ri, k]]
+        cu, cv = self._shared_cell_edges()
+        eu.append(cu)
+        ev.append(cv)
+        u = np.concatenate(eu)
+        v = np.concatenate(ev)
+        self._edges = (u, v)
+        ones = np.ones(2 * len(u), dtype=np.int8)
+        g = sparse.coo_matrix((ones, (np.concatenate([u, v]), np.concatenate([v, u]))),
+                              shape=(self.num_nodes, self.num_nodes)).tocsr()
+        g.data[:] = 1
+        self.border_graph = g
+        self.goal = goal
+        self._mult_cache: dict[Cell, np.ndarray] = {}
+        if goal is not None:
+            self.multiplier(goal)
+
+    # ----------------------------------------------------------------------------------- geometry
+    def _shared_cell_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Edges between distinct nodes that hold the same free cell (only region corner cells can)."""
+        corners = []
+        for ci, pat in enumerate(self._patterns):
+            regs = np.flatnonzero(self._class == ci)
+            h, w = int(self._h[regs[0]]), int(self._w[regs[0]])
+            for (u, v) in ((0, 0), (0, w - 1), (h - 1, w - 1), (h - 1, 0)):
+                k = int(pat.bmap[u, v])
+                rr = self._r0[regs] + u
+                cc = self._c0[regs] + v
+                corners.append(np.stack([rr * self.shape[1] + cc, self.node_of[regs, k]], axis=1))
+        pairs = np.unique(np.concatenate(corners), axis=0)
+        free = ~self.occ.reshape(-1)[pairs[:, 0]]
+        pairs = pairs[free]
+        same = pairs[1:, 0] == pairs[:-1, 0]
+        return pairs[:-1][same, 1], pairs[1:][same, 1]
+
+    def regions_of(self, cell: Cell) -> list[int]:
+        """Ids of every region holding ``cell`` (1, 2 or 4 of them)."""
+        r, c = int(cell[0]), int(cell[1])
+        H, W = self.shape
+        if not (0 <= r < H and 0 <= c < W):
+            raise ParameterError(f"cell {(r, c)} is outside the {H}x{W} map")
+        s = self.params.region - 1
+        Rr, Rc = self.grid_shape
+        rows = sorted({a for a in (r // s - 1, r // s) if 0 <= a < Rr and a * s <= r < a * s + self.params.region})
+        cols = sorted({b for b in (c // s - 1, c // s) if 0 <= b < Rc and b * s <= c < b * s + self.params.region})
+        return [a * Rc + b for a in rows for b in cols]
+
+    def region_of(self, cell: Cell) -> int:
+        """The region whose own block ``[a(N-1), (a+1)(N-1))`` × ``[b(N-1), (b+1)(N-1))`` holds ``cell``
+        (unique; the last region also owns the map's last row/column). See :meth:`regions_of` for all."""
+        r, c = int(cell[0]), int(cell[1])
+        H, W = self.shape
+        if not (0 <= r < H and 0 <= c < W):
+            raise ParameterError(f"cell {(r, c)} is outside the {H}x{W} map")
+        s = self.params.region - 1
+        Rr, Rc = self.grid_shape
+        return min(r // s, Rr - 1) * Rc + min(c // s, Rc - 1)
+
+    def _region(self, i: int) -> Region:
+        pat = self._patterns[self._class[i]]
+        r0, c0 = int(self._r0[i]), int(self._c0[i])
+        nb = 4 * self.params.parts
+        borders = []
+        for k in range(nb):
+            uv = pat.order_uv[pat.order_k == k]
+            borders.append(BorderPart(k, int(self.node_of[i, k]), uv + np.array([r0, c0])))
+        return Region(i, (r0, r0 + int(self._h[i])), (c0, c0 + int(self._w[i])),
+                      "B" if self._cfg_b[i] else "A", borders)
+
+    @cached_property
+    def regions(self) -> _RegionList:
+        """All regions (built lazily on access)."""
+        return _RegionList(self)
+
+    @cached_property
+    def connectivity(self) -> list[np.ndarray]:
+        """C(i, ·, ·) for every region i, as (4λ, 4λ) uint8 views of :attr:`table`."""
+        return list(self.table)
+
+    def node_cells(self, node: int) -> np.ndarray:
+        """Cells (K, 2) of border-part node ``node``, sorted by (row, col); empty for an empty part."""
+        if not 0 <= node < self.num_nodes:
+            raise ParameterError(f"border-part node {node} out of range 0..{self.num_nodes - 1}")
+        i, k = int(self._node_regions[node, 0]), int(self._node_index[node, 0])
+        if i < 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        bmap = self._bmaps[self._class[i]]
+        uv = np.argwhere(bmap == k)
+        return uv + np.array([self._r0[i], self._c0[i]])
+
+    def node_regions(self, node: int) -> list[tuple[int, int]]:
+        """(region id, border index) pairs of ``node`` (one or two)."""
+        return [(int(self._node_regions[node, s]), int(self._node_index[node, s]))
+                for s in range(2) if self._node_regions[node, s] >= 0]
+
+    # ------------------------------------------------------------------------- cell-level queries
+    def _cell_entries(self, cell: Cell) -> list[tuple[int, int]]:
+        """(region, component label) of a free cell in every region holding it."""
+        out = []
+        for i in self.regions_of(cell):
+            lab = int(self._labels[i, cell[0] - self._r0[i], cell[1] - self._c0[i]])
+            if lab:
+                out.append((i, lab))
+        return out
+
+    def route(self, start: Cell, goal: Cell) -> list[int] | None:
+        """Border-part node ids from ``start`` to ``goal`` through C = 1 edges (fewest parts), or None.
+
+        The endpoints are the start's and the goal's components inside their regions: the route
+        begins at a part the start's component touches and ends at one the goal's touches. An empty
+        list means start and goal share a component inside one region. None when either cell is an
+        obstacle or no route exists.
+        """
+        se, ge = self._cell_entries(start), self._cell_entries(goal)
+        if not se or not ge:
+            return None
+        if set(se) & set(ge):
+            return []
+        nb_idx = np.arange(4 * self.params.parts)
+        src = np.unique(np.concatenate([self.node_of[i, nb_idx[self._touch[lab]]] for i, lab in se]))
+        dst = np.unique(np.concatenate([self.node_of[i, nb_idx[self._touch[lab]]] for i, lab in ge]))
+        if not len(src) or not len(dst):
+            return None
+        n = self.num_nodes
+        S, T = n, n + 1
+        u, v = self._edges
+        uu = np.concatenate([u, np.full(len(src), S), dst])
+        vv = np.concatenate([v, src, np.full(len(dst), T)])
+        g = sparse.coo_matrix((np.ones(len(uu), dtype=np.int8), (uu, vv)), shape=(n + 2, n + 2)).tocsr()
+        _, pred = csgraph.breadth_first_order(g, S, directed=False, return_predecessors=True)
+        if pred[T] < 0:
+            return None
+        path = []
+        x = int(pred[T])
+        while x != S:
+            path.append(x)
+            x = int(pred[x])
+        return path[::-1]
+
+    def _exit_parts(self, goal: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per tile cell, the border index where the segment toward ``goal`` leaves the region (-1 in
+        the goal's regions), plus the goal's regions and its component labels there."""
+        gr, gc = int(goal[0]), int(goal[1])
+        H, W = self.shape
+        if not (0 <= gr < H and 0 <= gc < W):
+            raise ParameterError(f"goal {(gr, gc)} is outside the {H}x{W} map")
+        K, N, _ = self._labels.shape
+        r0 = self._r0[:, None, None].astype(np.float64)
+        c0 = self._c0[:, None, None].astype(np.float64)
+        r1 = r0 + self._h[:, None, None]
+        c1 = c0 + self._w[:, None, None]
+        uu = np.arange(N, dtype=np.float64)[None, :, None]
+        vv = np.arange(N, dtype=np.float64)[None, None, :]
+        pr = r0 + uu + 0.5
+        pc = c0 + vv + 0.5
+        dr = (gr + 0.5) - pr
+        dc = (gc + 0.5) - pc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tr = np.where(dr > 0, (r1 - pr) / dr, np.where(dr < 0, (r0 - pr) / dr, np.inf))
+            tc = np.where(dc > 0, (c1 - pc) / dc, np.where(dc < 0, (c0 - pc) / dc, np.inf))
+        t = np.minimum(tr, tc)
+        t = np.where(np.isfinite(t), t, 0.0)
+        qr = pr + t * dr
+        qc = pc + t * dc
+        er = np.clip(np.floor(qr), r0, r1 - 1).astype(np.int64) - self._r0[:, None, None]
+        ec = np.clip(np.floor(qc), c0, c1 - 1).astype(np.int64) - self._c0[:, None, None]
+        er = np.clip(er, 0, N - 1)
+        ec = np.clip(ec, 0, N - 1)
+        exit_k = self._bmaps[self._class[:, None, None], er, ec].astype(np.int64)
+        goal_tiles = np.array([i for i in self.regions_of((gr, gc))], dtype=np.int64)
+        exit_k[goal_tiles] = -1
+        goal_lab = np.array([int(self._labels[i, gr - self._r0[i], gc - self._c0[i]]) for i in goal_tiles], dtype=np.int64)
+        return exit_k, goal_tiles, goal_lab
+
+    def multiplier(self, goal: Cell | None = None) -> np.ndarray:
+        """The H×W uint8 region-segmentation multiplier toward ``goal`` (Markov reading, module doc)."""
+        if goal is None:
+            goal = self.goal
+        if goal is None:
+            raise ParameterError("multiplier needs a goal cell")
+        goal = (int(goal[0]), int(goal[1]))
+        if goal in self._mult_cache:
+            return self._mult_cache[goal]
+        lab = self._labels
+        K, N, _ = lab.shape
+        exit_k, goal_tiles, goal_lab = self._exit_parts(goal)
+        m = self._touch[lab, np.maximum(exit_k, 0)]
+        for i, gl in zip(goal_tiles.tolist(), goal_lab.tolist()):
+            m[i] = (lab[i] == gl) & (gl > 0)
+        m &= lab > 0
+        out = self._scatter_max(m.astype(np.uint8))
+        out.flags.writeable = False
+        self._mult_cache[goal] = out
+        return out
+
+    def entry_multiplier(self, goal: Cell | None = None) -> EntryMultiplier:
+        """The ``entry`` reading's lookup toward ``goal`` (see :class:`EntryMultiplier`)."""
+        if goal is None:
+            goal = self.goal
+        if goal is None:
+            raise ParameterError("entry_multiplier needs a goal cell")
+        return EntryMultiplier(self, (int(goal[0]), int(goal[1])))
+
+    def _scatter_max(self, m: np.ndarray) -> np.ndarray:
+        """Fold per-tile values (K, N, N) into the H×W map, taking the max where regions overlap."""
+        Rr, Rc = self.grid_shape
+        K, N, _ = m.shape
+        s = N - 1
+        t = m.reshape(Rr, Rc, N, N)
+        P = np.zeros((Rr * s + 1, Rc * s + 1), dtype=m.dtype)
+        P[:Rr * s, :Rc * s] = t[:, :, :s, :s].transpose(0, 2, 1, 3).reshape(Rr * s, Rc * s)
+        col = P[:Rr * s, s::s].reshape(Rr, s, Rc)
+        np.maximum(col, t[:, :, :s, s].transpose(0, 2, 1), out=col)
+        row = P[s::s, :Rc * s].reshape(Rr, Rc, s)
+        np.maximum(row, t[:, :, s, :s], out=row)
+        cor = P[s::s, s::s]
+        np.maximum(cor, t[:, :, s, s], out=cor)
+        H, W = self.shape
+        return np.ascontiguousarray(P[:H, :W])
+
+    def to_json(self, start: Cell | None = None, goal: Cell | None = None) -> dict:
+        """The ``worlds segment --json`` object (regions, connectivity, multiplier, route)."""
+        goal = goal if goal is not None else self.goal
+        regions = []
+        for reg in self.regions:
+            regions.append({"id": reg.id, "rows": list(reg.rows), "cols": list(reg.cols), "config": reg.config,
+                            "borders": [{"index": bp.index, "node": bp.node, "cells": bp.cells.tolist()}
+                                        for bp in reg.borders]})
+        return {
+            "region": self.params.region,
+            "parts": self.params.parts,
+            "regions": regions,
+            "connectivity": self.table.tolist(),
+            "multiplier": self.multiplier(goal).tolist() if goal is not None else None,
+            "route": self.route(start, goal) if (start is not None and goal is not None) else None,
+        }
+
+
+def segment(occ: np.ndarray, params: SegmentationParams = SegmentationParams(), goal: Cell | None = None) -> Segmentation:
+    """Segment ``occ`` (True = obstacle) into regions and compute every connectivity table.
+
+    With ``goal`` the Markov multiplier toward it is computed (and cached) too.
+    """
+    return Segmentation(occ, params, goal)
