@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from fractions import Fraction
 
 import numpy as np
 
@@ -92,14 +93,19 @@ def algorithm1(occ: np.ndarray, region: dict, borders: list[list[tuple[int, int]
 
 
 def exit_cell(region: dict, cell: tuple[int, int], goal: tuple[int, int]) -> tuple[int, int]:
-    """The perimeter cell where the segment from the cell's centre to the goal's centre leaves the region."""
+    """The perimeter cell where the segment from the cell's centre to the goal's centre leaves the
+    region (exact rational arithmetic; an exit point on a cell edge goes to the larger index)."""
     r0, r1 = region["rows"]
     c0, c1 = region["cols"]
-    pr, pc = cell[0] + 0.5, cell[1] + 0.5
-    dr, dc = goal[0] + 0.5 - pr, goal[1] + 0.5 - pc
-    tr = (r1 - pr) / dr if dr > 0 else (r0 - pr) / dr if dr < 0 else math.inf
-    tc = (c1 - pc) / dc if dc > 0 else (c0 - pc) / dc if dc < 0 else math.inf
-    t = min(tr, tc)
+    half = Fraction(1, 2)
+    pr, pc = cell[0] + half, cell[1] + half
+    dr, dc = goal[0] + half - pr, goal[1] + half - pc
+    times = []
+    if dr:
+        times.append(((r1 if dr > 0 else r0) - pr) / dr)
+    if dc:
+        times.append(((c1 if dc > 0 else c0) - pc) / dc)
+    t = min(times)
     qr, qc = pr + t * dr, pc + t * dc
     return (min(max(math.floor(qr), r0), r1 - 1), min(max(math.floor(qc), c0), c1 - 1))
 

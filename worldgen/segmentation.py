@@ -276,10 +276,13 @@ class Segmentation:
         self._cfg_b = ((a + b) % 2).astype(bool)            # True: configuration B
 
         # Border layouts, one per distinct region shape.
-        keys = np.stack([self._h, self._w, self._cfg_b.astype(np.int64)], axis=1)
-        uniq, self._class = np.unique(keys, axis=0, return_inverse=True)
-        self._class = self._class.reshape(-1)
-        self._patterns = [_pattern(int(h), int(w), "B" if cb else "A", lam, N) for h, w, cb in uniq]
+        keys = (self._h * (N + 1) + self._w) * 2 + self._cfg_b
+        present = np.zeros(2 * (N + 1) * (N + 1), dtype=bool)
+        present[keys] = True
+        uniq = np.flatnonzero(present)
+        self._class = (np.cumsum(present) - 1)[keys]
+        self._patterns = [_pattern(int(k // 2 // (N + 1)), int(k // 2 % (N + 1)), "B" if k % 2 else "A", lam, N)
+                          for k in uniq.tolist()]
         self._bmaps = np.stack([p.bmap for p in self._patterns])   # (classes, N, N)
 
         # Stacked tiles (cells beyond the map are obstacles), labelled in one pass.
@@ -364,12 +367,14 @@ class Segmentation:
                 k = int(pat.bmap[u, v])
                 rr = self._r0[regs] + u
                 cc = self._c0[regs] + v
-                corners.append(np.stack([rr * self.shape[1] + cc, self.node_of[regs, k]], axis=1))
-        pairs = np.unique(np.concatenate(corners), axis=0)
-        free = ~self.occ.reshape(-1)[pairs[:, 0]]
-        pairs = pairs[free]
-        same = pairs[1:, 0] == pairs[:-1, 0]
-        return pairs[:-1][same, 1], pairs[1:][same, 1]
+                corners.append((rr * self.shape[1] + cc) * self.num_nodes + self.node_of[regs, k])
+        key = np.sort(np.concatenate(corners))                # by cell, then node
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+        cell, node = np.divmod(key, self.num_nodes)
+        keep = ~self.occ.reshape(-1)[cell]
+        cell, node = cell[keep], node[keep]
+        same = cell[1:] == cell[:-1]
+        return node[:-1][same], node[1:][same]
 
     def regions_of(self, cell: Cell) -> list[int]:
         """Ids of every region holding ``cell`` (1, 2 or 4 of them)."""
@@ -483,27 +488,30 @@ class Segmentation:
         if not (0 <= gr < H and 0 <= gc < W):
             raise ParameterError(f"goal {(gr, gc)} is outside the {H}x{W} map")
         K, N, _ = self._labels.shape
-        r0 = self._r0[:, None, None].astype(np.float64)
-        c0 = self._c0[:, None, None].astype(np.float64)
-        r1 = r0 + self._h[:, None, None]
-        c1 = c0 + self._w[:, None, None]
-        uu = np.arange(N, dtype=np.float64)[None, :, None]
-        vv = np.arange(N, dtype=np.float64)[None, None, :]
-        pr = r0 + uu + 0.5
-        pc = c0 + vv + 0.5
-        dr = (gr + 0.5) - pr
-        dc = (gc + 0.5) - pc
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tr = np.where(dr > 0, (r1 - pr) / dr, np.where(dr < 0, (r0 - pr) / dr, np.inf))
-            tc = np.where(dc > 0, (c1 - pc) / dc, np.where(dc < 0, (c0 - pc) / dc, np.inf))
-        t = np.minimum(tr, tc)
-        t = np.where(np.isfinite(t), t, 0.0)
-        qr = pr + t * dr
-        qc = pc + t * dc
-        er = np.clip(np.floor(qr), r0, r1 - 1).astype(np.int64) - self._r0[:, None, None]
-        ec = np.clip(np.floor(qc), c0, c1 - 1).astype(np.int64) - self._c0[:, None, None]
-        er = np.clip(er, 0, N - 1)
-        ec = np.clip(ec, 0, N - 1)
+        # Exact integer geometry in doubled tile-local coordinates: the cell centre is P = 2u + 1,
+        # the goal's centre G, the region edges 0 and 2h. The segment P + t(G - P) leaves through
+        # the row edge when that edge's t is the smaller (ties: the row edge; the exit is then the
+        # corner cell either way), and the other coordinate of the exit point is a rational whose
+        # floor is taken with integer floor division, so no rounding can move the exit cell.
+        it = np.int32 if max(H, W) < (1 << 13) else np.int64
+        h = self._h.astype(it)[:, None, None]
+        w = self._w.astype(it)[:, None, None]
+        pu = (2 * np.arange(N, dtype=it) + 1)[None, :, None]
+        pv = (2 * np.arange(N, dtype=it) + 1)[None, None, :]
+        du = (2 * (gr - self._r0.astype(it)) + 1)[:, None, None] - pu          # (K, N, 1)
+        dv = (2 * (gc - self._c0.astype(it)) + 1)[:, None, None] - pv          # (K, 1, N)
+        nu = np.where(du > 0, 2 * h, 0) - pu                                    # to the row edge
+        nv = np.where(dv > 0, 2 * w, 0) - pv
+        via_row = (du != 0) & ((dv == 0) | (np.abs(nu) * np.abs(dv) <= np.abs(nv) * np.abs(du)))
+        du_s = np.where(du == 0, 1, du)
+        dv_s = np.where(dv == 0, 1, dv)
+        # Row edge: row = h-1 or 0, col = floor((pv·du + nu·dv) / (2·du)); column edge likewise.
+        row_exit_col = np.minimum(np.maximum((pv * du_s + nu * dv) // (2 * du_s), 0), w - 1)
+        col_exit_row = np.minimum(np.maximum((pu * dv_s + nv * du) // (2 * dv_s), 0), h - 1)
+        er = np.where(via_row, np.where(du > 0, h - 1, 0), col_exit_row)
+        ec = np.where(via_row, row_exit_col, np.where(dv > 0, w - 1, 0))
+        er = np.minimum(np.maximum(er, 0), N - 1)
+        ec = np.minimum(np.maximum(ec, 0), N - 1)
         exit_k = self._bmaps[self._class[:, None, None], er, ec].astype(np.int64)
         goal_tiles = np.array([i for i in self.regions_of((gr, gc))], dtype=np.int64)
         exit_k[goal_tiles] = -1
