@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -295,7 +296,7 @@ def canonical_trap_name(p: TrapParams) -> str:
         v = getattr(p, k)
         if k in defaults and v == defaults[k]:
             continue
-        parts.append(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}")
+        parts.append(f"{k}={v!r}" if isinstance(v, float) else f"{k}={v}")
     return "trap:" + ",".join(parts)
 
 
@@ -318,6 +319,15 @@ def _rot_point(r: int, c: int, shape: tuple[int, int], k: int) -> tuple[int, int
         r, c = w - 1 - c, r
         h, w = w, h
     return r, c
+
+
+def _paint(dst: np.ndarray, mask: np.ndarray, r0: int, c0: int) -> None:
+    """OR ``mask`` into ``dst`` with its top-left corner at (r0, c0), clipped to ``dst``."""
+    h, w = mask.shape
+    ra, ca = max(r0, 0), max(c0, 0)
+    rb, cb = min(r0 + h, dst.shape[0]), min(c0 + w, dst.shape[1])
+    if ra < rb and ca < cb:
+        dst[ra:rb, ca:cb] |= mask[ra - r0:rb - r0, ca - c0:cb - c0]
 
 
 def _carve(occ: np.ndarray, cost: np.ndarray, start: Cell, goal: Cell) -> np.ndarray:
@@ -380,7 +390,13 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
     trap_mask = np.zeros((n, n), dtype=bool)
     trap_boxes = np.zeros((n, n), dtype=bool)  # bounding boxes of the placed traps, dilated by 1
     trap_meta: list[dict[str, Any]] = []
-    tmpl_walls, tmpl_int = _u_template(p.depth, p.opening, p.thickness)
+    tmpl_walls, _ = _u_template(p.depth, p.opening, p.thickness)
+    # The approach to each trap (the area in front of its mouth, as deep as the trap, and a lane as
+    # wide as the opening from the start to the mouth) is kept free of long walls, so a wall does
+    # not shield the trap from the pull toward the goal.
+    tmpl_front = np.zeros((2 * p.depth + p.thickness, tmpl_walls.shape[1]), dtype=bool)
+    tmpl_front[:p.depth] = True
+    approach = np.zeros((n, n), dtype=bool)
     sg = np.array(goal, float) - np.array(start, float)
     perp = np.array([-sg[1], sg[0]]) / max(np.hypot(*sg), 1e-9)
     along = sg / max(np.hypot(*sg), 1e-9)
@@ -404,7 +420,6 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
             else:
                 turn = 1 if to_start[1] < 0 else 3
             wmask = np.rot90(tmpl_walls, turn)
-            imask = np.rot90(tmpl_int, turn)
             mr, mc = _rot_point(0, p.thickness + p.opening // 2, tmpl_walls.shape, turn)
             r0 = int(round(mouth[0])) - mr
             c0 = int(round(mouth[1])) - mc
@@ -416,6 +431,13 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
                 continue
             trap_mask[box] |= wmask
             trap_boxes[max(0, r0 - 1):r0 + hh + 1, max(0, c0 - 1):c0 + ww + 1] = True
+            fmask = np.rot90(tmpl_front, turn)
+            fr, fc = _rot_point(p.depth, p.thickness + p.opening // 2, tmpl_front.shape, turn)
+            _paint(approach, fmask, int(round(mouth[0])) - fr, int(round(mouth[1])) - fc)
+            lane = np.zeros((n, n), dtype=np.uint8)
+            cv2.line(lane, (start[1], start[0]), (int(round(mouth[1])), int(round(mouth[0]))), 1,
+                     max(1, p.opening), cv2.LINE_8)
+            approach |= lane.astype(bool)
             trap_meta.append({"box": [r0, c0, hh, ww], "mouth": _DIRS[turn]})
             placed = True
             break
@@ -445,7 +467,7 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
             box = (slice(r0, r0 + hh), slice(c0, c0 + ww))
             if keep[box].any():
                 continue
-            if attempt < 50 and trap_boxes[box].any():
+            if attempt < 50 and (trap_boxes[box].any() or approach[box].any()):
                 continue
             rect = (r0, c0, hh, ww)
             break
