@@ -1,0 +1,54 @@
+"""``trapbench report --db results.db [--preset NAME] -o reports/NAME.md``: the markdown report of a stored experiment."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .console import console
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="write the markdown report (and exports) of an experiment in a results store",
+                       description="Write the generated markdown report, with PNG figures beside it, of an "
+                                   "experiment stored in a results database; optionally export its runs.")
+    p.add_argument("--db", default="results.db", help="results store (default results.db)")
+    p.add_argument("--preset", "--experiment", dest="experiment", default=None, metavar="NAME",
+                   help="experiment name in the store (default: the one run last)")
+    p.add_argument("-o", "--output", default=None, help="report path (default reports/NAME.md)")
+    p.add_argument("--csv", default=None, metavar="PATH", help="also export the runs as CSV")
+    p.add_argument("--arena", default=None, metavar="PATH",
+                   help="also export the runs as an SQLite file in OMPL's Planner Arena schema")
+    p.add_argument("--list", action="store_true", help="list the experiments in the store and exit")
+    p.set_defaults(handler=_report)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from worldgen.errors import FileFormatError, UnknownNameError
+
+    from ..report import experiment_run_keys, write_report
+    from ..store import Store
+
+    if not Path(args.db).is_file():
+        raise FileFormatError(args.db, None, "results store not found (run `trapbench run` first)")
+    with Store(args.db) as store:
+        exps = store.experiments()
+        if args.list:
+            for e in exps:
+                console.print(f"{e['name']}\t{e['origin']}", highlight=False)
+            return 0
+        if not exps:
+            raise UnknownNameError(f"{args.db}: no experiments stored yet")
+        name = args.experiment or exps[0]["name"]
+        if store.experiment(name) is None:
+            raise UnknownNameError(f"{args.db}: no experiment {name!r}; stored: {', '.join(e['name'] for e in exps)}")
+        out = Path(args.output) if args.output else Path("reports") / f"{name}.md"
+        write_report(store, name, out)
+        console.print(f"report → {out}", highlight=False)
+        keys = experiment_run_keys(store, name)
+        if args.csv:
+            n = store.export_csv(args.csv, keys)
+            console.print(f"{n} runs → {args.csv}", highlight=False)
+        if args.arena:
+            n = store.export_planner_arena(args.arena, keys, experiment=name)
+            console.print(f"{n} runs → {args.arena} (Planner Arena schema)", highlight=False)
+    return 0

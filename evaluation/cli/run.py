@@ -1,0 +1,57 @@
+"""``trapbench run PRESET_OR_FILE [--jobs N] [--db results.db]``: run an experiment, then write its report."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .console import console, err_console
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run an experiment (a preset or a TOML file) into the results store",
+                       description="Run an experiment: validate it, run every run the store does not have yet "
+                                   "(on a process pool), then write its markdown report.")
+    p.add_argument("experiment", metavar="PRESET_OR_FILE",
+                   help="a built-in preset (quick, table6, training-efficiency, classical-vs-learned) or a .toml file")
+    p.add_argument("--jobs", "-j", type=int, default=None, help="worker processes (default: the number of cores)")
+    p.add_argument("--db", default="results.db", help="results store (SQLite; default results.db)")
+    p.add_argument("--report", "-o", default=None, metavar="PATH",
+                   help="where to write the report (default reports/NAME.md)")
+    p.add_argument("--no-report", action="store_true", help="do not write the report")
+    p.add_argument("--check", action="store_true", help="only validate the experiment and say what would run")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+    p.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from worldgen.errors import ParameterError
+
+    from ..experiment import load_experiment, validate
+    from ..runner import pending_work, run_experiment
+    from ..store import Store
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
+    exp = validate(load_experiment(args.experiment))
+    for note in exp.skipped:
+        err_console.print(f"[yellow]note:[/] {note}", highlight=False)
+    with Store(args.db) as store:
+        if args.check:
+            work, skipped = pending_work(exp, store)
+            console.print(f"{exp.name}: {exp.n_runs()} runs in {len(exp.cells())} cells over "
+                          f"{len(exp.all_worlds())} worlds; {skipped} already stored, "
+                          f"{sum(len(s) for _, s in work)} to run in {len(work)} cells", highlight=False)
+            return 0
+        summary = run_experiment(exp, store, jobs=args.jobs, show_progress=not args.quiet, console=err_console)
+        console.print(f"{exp.name}: {summary.done_runs} runs done, {summary.skipped_runs} already stored, "
+                      f"{summary.error_runs} failed ({summary.failed_cells} cells) in {summary.elapsed_s:.1f} s "
+                      f"→ {args.db}", highlight=False)
+        for e in summary.errors:
+            err_console.print(f"[red]failed:[/] {e}", highlight=False)
+        if not args.no_report:
+            from ..report import write_report
+
+            out = Path(args.report) if args.report else Path("reports") / f"{exp.name}.md"
+            write_report(store, exp.name, out)
+            console.print(f"report → {out}", highlight=False)
+    return 1 if summary.error_runs else 0
