@@ -125,6 +125,7 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
     # Paths: one pixel mask per path, painted in order; pixels under two or more paths are green.
     thick = max(1, int(round(max(H, W) / 250)))  # visible stroke on large maps
     masks: list[np.ndarray] = []
+    cell_px = np.zeros((H, W), dtype=bool)  # pixels of cell paths (grid lines are redrawn over them)
     for i, p in enumerate(paths):
         arr = np.asarray(p)
         if arr.size == 0:
@@ -148,17 +149,18 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
             if s < 4 and thick > 1:
                 m = cv2.dilate(m.astype(np.uint8), _disc(thick)).astype(bool)
             masks.append(m)
+            cell_px |= m
     if masks:
         count = np.zeros((H, W), dtype=np.uint8)
         for i, m in enumerate(masks):
             img[m] = PATH_COLOURS[i % len(PATH_COLOURS)]
             count += m
         img[count >= 2] = OVERLAP
-        if draw_grid and s >= 8:  # keep the cell lines visible over painted cells
+        if draw_grid and s >= 2:  # keep the cell lines visible over painted cells
             lines = np.zeros((H, W), dtype=bool)
             lines[::s, :] = True
             lines[:, ::s] = True
-            img[lines & (count > 0)] = GRID
+            img[lines & cell_px] = GRID
 
     # Start and goal: the whole cell on readable scales, a disc on small ones.
     for cell, colour, text in ((world.start, START, "SP"), (world.goal, GOAL, "EP")):
