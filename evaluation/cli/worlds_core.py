@@ -54,7 +54,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     table = Table(title="trapbench worlds", show_lines=False)
     table.add_column("name", style="bold cyan", no_wrap=True)
     table.add_column("size")
-    table.add_column("summary")
+    table.add_column("summary", overflow="fold")
     with Status("building the built-in worlds...", console=err_console):
         for name, summary in rows:
             size = ""
@@ -96,7 +96,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     world = resolved.world
     out = _prepare_output(args.output if args.output is not None else Path(default_image_name(world)))
     render_shown(resolved, args, out)
-    console.print(describe(world), highlight=False)
+    console.print(describe(world), highlight=False, soft_wrap=True)
     if resolved.note:
         console.print(f"note: {resolved.note}", highlight=False)
     return 0
@@ -124,7 +124,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise ParameterError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
     kind = "MovingAI map (grid only)" if str(out).lower().endswith(".map") else "world file"
     console.print(f"wrote [bold]{written}[/] ({kind})", highlight=False)
-    console.print(describe(resolved.world), highlight=False)
+    console.print(describe(resolved.world), highlight=False, soft_wrap=True)
     if resolved.note:
         console.print(f"note: {resolved.note}", highlight=False)
     return 0
