@@ -360,12 +360,13 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
 
     1. start in the top-left eighth of the map, goal in the bottom-right eighth (before step 6);
     2. ``traps`` U-shaped obstacles (inner ``depth`` × ``opening``, wall ``thickness``), their mouths
-       centred on the start→goal line at equal spacing (jittered by up to a quarter opening along
-       and across it), each opening toward the start (north or west, whichever axis points at it
+       centred on the start→goal line at equal spacing (jittered along and across it by a
+       quarter opening, more on each redraw), each opening toward the start (north or west, whichever axis points at it
        more; ties drawn). A trap overlapping an earlier one (with a 1-cell gap) or covering the
        start or goal is redrawn (up to 50 times, then placed anywhere free, then skipped);
     3. ``walls`` long straight walls (length 30–60 % of the side, horizontal or vertical, half of
-       them attached to an edge) kept off the traps where possible;
+       them attached to an edge) kept off the traps and their approaches (the area in front of
+       each mouth and a lane from the start to it) for 50 draws, then placed anywhere;
     4. clutter: each remaining free cell becomes an obstacle with probability ``clutter``;
     5. repair: when the goal is cut off, the cheapest 4-connected start→goal route is carved, where
        crossing a clutter cell costs 10⁴, a wall 10⁸ and a trap 10¹², so clutter goes first and a
