@@ -473,7 +473,8 @@ def block_of(world: World) -> Block:
     """The block behind a world built by this module (from its ``metadata["spec"]``)."""
     spec = world.metadata.get("spec")
     if not isinstance(spec, dict):
-        raise WorldError(f"world {world.name!r} was not built from building footprints (no metadata 'spec')")
+        raise WorldError(f"world {world.name!r} has no building scene: 3-D views and mesh export need a world "
+                         "built from footprints (london, london:..., geojson:PATH)")
     try:
         p = BlockParams.from_json(spec)
     except (TypeError, KeyError, ValueError) as exc:

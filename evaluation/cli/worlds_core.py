@@ -79,11 +79,19 @@ def add_show_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scale", type=int, default=None, metavar="PX",
                    help="pixels per cell (default: about 768 px across, between 1 and 32 px per cell)")
     p.add_argument("--title", default=None, help="title above the map (default: the world's name; '' for none)")
+    p.add_argument("--3d", dest="three_d", action="store_true",
+                   help="render the 3-D building scene instead (worlds built from footprints: london, geojson:...)")
 
 
 def render_shown(resolved: Resolved, args: argparse.Namespace, out: Path) -> Path:
     """Render ``resolved.world`` to ``out`` as ``worlds show`` does (the 2-D map view)."""
     world = resolved.world
+    if getattr(args, "three_d", False):
+        from worldgen.london_render import render_3d
+
+        render_3d(world, out)
+        console.print(f"wrote [bold]{out}[/] (3-D scene)", highlight=False)
+        return out
     title = world.name if args.title is None else (args.title or None)
     img = render_world(world, out, scale=args.scale, title=title)
     console.print(f"wrote [bold]{out}[/] ({img.shape[1]}x{img.shape[0]} px)", highlight=False)
@@ -108,8 +116,9 @@ def add_export_options(p: argparse.ArgumentParser) -> None:
     """Options of ``worlds export``."""
     p.add_argument("world", metavar="WORLD", help="world name, e.g. fig13, trap:seed=3, movingai:PATH.map")
     p.add_argument("-o", "--output", metavar="FILE", type=Path, required=True,
-                   help="file to write: NAME.map for a MovingAI map (grid only), anything else the toolkit's "
-                        "world file (JSON, suggested suffix .world.json)")
+                   help="file to write: NAME.map for a MovingAI map (grid only), NAME.glb/.obj/.ply for the 3-D "
+                        "building mesh (footprint worlds), anything else the toolkit's world file (JSON, suggested "
+                        "suffix .world.json)")
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -118,6 +127,13 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     resolved = resolve(args.world)
     out = _prepare_output(args.output)
+    if out.suffix.lower() in (".glb", ".obj", ".ply"):
+        from worldgen.london import export_scene
+
+        written = export_scene(resolved.world, out)
+        console.print(f"wrote [bold]{written}[/] (3-D building mesh)", highlight=False)
+        console.print(describe(resolved.world), highlight=False, soft_wrap=True)
+        return 0
     try:
         written = export_world(resolved.world, out)
     except OSError as exc:
