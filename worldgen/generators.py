@@ -128,13 +128,6 @@ def env2() -> World:
     return _env("env2", ENV2_RECTS, ENV2_START, ENV2_GOAL)
 
 
-def _chebyshev_dilate(mask: np.ndarray, r: int) -> np.ndarray:
-    """Dilate a boolean mask by ``r`` cells in the Chebyshev metric (separable max filter)."""
-    from scipy.ndimage import maximum_filter
-
-    return maximum_filter(mask, size=2 * r + 1, mode="constant", cval=False)
-
-
 def segment_band(shape: tuple[int, int], a: Cell, b: Cell, half_width: float) -> np.ndarray:
     """Cells whose centres lie within ``half_width`` cells of the segment from ``a`` to ``b``."""
     rr, cc = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
@@ -300,12 +293,11 @@ def canonical_trap_name(p: TrapParams) -> str:
     return "trap:" + ",".join(parts)
 
 
-def _u_template(depth: int, opening: int, t: int) -> tuple[np.ndarray, np.ndarray]:
-    """A U opening north: (walls mask, interior mask), shape (depth + t, opening + 2t)."""
+def _u_template(depth: int, opening: int, t: int) -> np.ndarray:
+    """The walls of a U opening north, shape (depth + t, opening + 2t); the pocket is depth × opening."""
     walls = np.ones((depth + t, opening + 2 * t), dtype=bool)
     walls[:depth, t:t + opening] = False
-    interior = ~walls
-    return walls, interior
+    return walls
 
 
 # Mouth direction of each rot90 turn (counter-clockwise) of the north-opening template.
@@ -391,7 +383,7 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
     trap_mask = np.zeros((n, n), dtype=bool)
     trap_boxes = np.zeros((n, n), dtype=bool)  # bounding boxes of the placed traps, dilated by 1
     trap_meta: list[dict[str, Any]] = []
-    tmpl_walls, _ = _u_template(p.depth, p.opening, p.thickness)
+    tmpl_walls = _u_template(p.depth, p.opening, p.thickness)
     # The approach to each trap (the area in front of its mouth, as deep as the trap, and a lane as
     # wide as the opening from the start to the mouth) is kept free of long walls, so a wall does
     # not shield the trap from the pull toward the goal.

@@ -15,7 +15,7 @@ font, which is ASCII only: ``©`` is written ``(c)`` (so the OpenStreetMap attri
 Layout of the returned image: an optional title strip on top, the map (rows × scale by
 cols × scale pixels), and an optional footer strip below holding the legend (when paths are
 drawn and ``legend`` is not False) and the attribution (``attribution`` or
-``world.metadata["attribution"]``), right-aligned.
+``world.metadata["attribution"]``), right-aligned and wrapped to the image width.
 """
 from __future__ import annotations
 
@@ -86,6 +86,18 @@ def _font_scale(width_px: int) -> float:
 
 def _text_strip(width: int, height: int) -> np.ndarray:
     return np.full((height, width, 3), 255, dtype=np.uint8)
+
+
+def _wrap(text: str, fs: float, width: int) -> list[str]:
+    """Split ``text`` at spaces into lines no wider than ``width`` pixels (a longer word stays whole)."""
+    lines: list[str] = []
+    for word in text.split():
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and cv2.getTextSize(trial, cv2.FONT_HERSHEY_SIMPLEX, fs, 1)[0][0] <= width:
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return lines
 
 
 def _put(img: np.ndarray, text: str, org: tuple[int, int], fs: float, colour: RGB = (0, 0, 0)) -> None:
@@ -204,8 +216,11 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
             rows[-1].append((colour, name))
             x += need
         n_rows = max(1, len(rows)) if entries else 0
-        footer = _text_strip(W, (n_rows + (1 if attr else 0)) * (line_h + 4) + 6)
-        y = line_h
+        afs = fs * 0.8
+        attr_lines = _wrap(ascii_text(attr), afs, W - 12) if attr else []
+        attr_h = int(round(line_h * 0.8))
+        footer = _text_strip(W, n_rows * (line_h + 4) + len(attr_lines) * (attr_h + 4) + 6)
+        y = line_h if entries else attr_h
         for row in rows if entries else []:
             x = 6
             for colour, name in row:
@@ -215,10 +230,12 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
                 (tw, _), _ = cv2.getTextSize(ascii_text(name), cv2.FONT_HERSHEY_SIMPLEX, fs, 1)
                 x += sw + 6 + tw + 14
             y += line_h + 4
-        if attr:
-            afs = fs * 0.8
-            (tw, _), _ = cv2.getTextSize(ascii_text(attr), cv2.FONT_HERSHEY_SIMPLEX, afs, 1)
-            _put(footer, attr, (max(2, W - tw - 6), y), afs, (60, 60, 60))
+        if entries:
+            y += attr_h - line_h  # the attribution's lines are shorter
+        for text in attr_lines:
+            (tw, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, afs, 1)
+            _put(footer, text, (max(2, W - tw - 6), y), afs, (60, 60, 60))
+            y += attr_h + 4
         parts.append(footer)
     out = np.ascontiguousarray(np.concatenate(parts, axis=0)) if len(parts) > 1 else img
 
