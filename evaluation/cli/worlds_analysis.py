@@ -191,7 +191,7 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
         from matplotlib.colors import ListedColormap
 
         cmap = ListedColormap([(0.95, 0.3, 0.25), (0.3, 0.7, 0.35)])
-        cmap.set_bad((1, 1, 1))
+        cmap = cmap.with_extremes(bad=(1, 1, 1))
         axc.imshow(np.ma.masked_invalid(mosaic), cmap=cmap, vmin=0, vmax=1, interpolation="nearest")
         for i in range(seg.num_regions):
             a, b = divmod(i, Rc)
@@ -238,8 +238,7 @@ def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path)
     H, W = world.shape
     fig, ax = plt.subplots(figsize=(8, 7))
     data = np.ma.masked_where(world.occ, values)
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad((0.35, 0.35, 0.35))
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad=(0.35, 0.35, 0.35))
     im = ax.imshow(data, extent=(0, W, H, 0), cmap=cmap, interpolation="nearest")
     fig.colorbar(im, ax=ax, label="potential Φ(s)" if cfg.reading == "potential" else "reward of arriving R(s')")
     (sr, sc), (gr, gc) = world.start, world.goal
