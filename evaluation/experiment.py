@@ -202,8 +202,9 @@ def parse_experiment(text: str, source: str = "<experiment>") -> Experiment:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", None)
-        msg = str(exc).split(" (at line")[0]
+        m = re.search(r"\(at line (\d+)", str(exc))
+        line = int(m.group(1)) if m else (text.count("\n") + 1 if "end of document" in str(exc) else None)
+        msg = re.sub(r" \(at (line \d+, column \d+|end of document)\)", "", str(exc))
         raise FileFormatError(source, line, f"invalid TOML: {msg}") from None
 
     def bad(msg: str, key: str | None = None) -> FileFormatError:

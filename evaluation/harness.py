@@ -311,6 +311,22 @@ def stall_index(world: World, fld: np.ndarray, traj: np.ndarray, window: int = S
     return int(last[stalled[0]]) if stalled.size else None
 
 
+def trap_diagnosis(ctx: WorldContext, traj: np.ndarray) -> dict[str, Any]:
+    """Why a trajectory that stops short looks trapped, judged on the geodesic field.
+
+    Uses the shared detector :func:`worldgen.progress.detect` (stall / revisit) where it exists,
+    and :func:`stall_index` otherwise; the keys are ``trap_test``, ``trap_step`` and ``trap_detail``.
+    """
+    try:
+        from worldgen.progress import detect
+    except ImportError:
+        s = stall_index(ctx.world, ctx.field, traj)
+        return {"trap_test": None if s is None else "stall", "trap_step": s, "trap_detail": ""}
+    v = detect(ctx.field, ctx.world.cell_size, traj)
+    return {"trap_test": None if v is None else v.reason, "trap_step": None if v is None else int(v.step),
+            "trap_detail": "" if v is None else v.detail}
+
+
 def recheck(ctx: WorldContext, result: PlanResult) -> tuple[Outcome, str]:
     """The uniform outcome of a planner's result (module docstring), with a one-line reason."""
     world = ctx.world
@@ -353,8 +369,7 @@ def score(ctx: WorldContext, result: PlanResult, record: RunRecord) -> RunRecord
     record.time_s = float(result.time_s)
     stats = dict(result.stats)
     if outcome is not Outcome.REACHED and len(traj):
-        s = stall_index(ctx.world, ctx.field, traj)
-        stats["stall_index"] = s
+        stats.update(trap_diagnosis(ctx, traj))
         h, w = ctx.world.shape
         end = ctx.world.xy_to_cell(*traj[-1])
         if 0 <= end[0] < h and 0 <= end[1] < w and math.isfinite(ctx.field[end]):
