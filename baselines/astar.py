@@ -313,6 +313,13 @@ class _Prepared:
         self.h, self.w, self.wp = h, w, w + 2
         self.moves = _move_masks(occ)
         self.n_free = int(np.count_nonzero(~occ))
+        self.g: np.ndarray | None = None  # the A* buffers, allocated on the first query (a field needs none)
+        self.stamp = 0
+
+    def alloc(self) -> None:
+        """Allocate the A* buffers (g, parent, per-query state stamps, heap) once for this grid."""
+        if self.g is not None:
+            return
         size = self.moves.size
         self.g = np.empty(size, dtype=np.float64)
         self.parent = np.empty(size, dtype=np.int32)
@@ -320,7 +327,6 @@ class _Prepared:
         self.pos = np.empty(size, dtype=np.int32)
         self.hn = np.empty(self.n_free, dtype=np.int32)
         self.hk = np.empty(2 * self.n_free, dtype=np.float64)
-        self.stamp = 0
 
     def next_stamp(self) -> int:
         if self.stamp >= self._STAMP_LIMIT:
@@ -385,6 +391,7 @@ def astar(occ: np.ndarray, start: Cell, goal: Cell, max_expansions: int | None =
     if max_expansions is not None and int(max_expansions) < 1:
         raise WorldError(f"max_expansions must be a positive integer, got {max_expansions!r}")
     prep = _prepared(occ)
+    prep.alloc()
     stamp = prep.next_stamp()
     path, expanded, status, straight, diagonal = _astar_kernel(
         prep.moves, prep.wp, prep.flat(s), prep.flat(t), _DR, _DC, _COST, prep.g, prep.parent, prep.state,

@@ -157,6 +157,30 @@ def test_bad_endpoints(start: tuple, goal: tuple, message: str) -> None:
         astar(occ, start, goal)
 
 
+def test_stamp_wraparound() -> None:
+    from baselines import astar as mod
+
+    rng = np.random.default_rng(5)
+    occ = rng.random((15, 15)) < 0.25
+    occ[0, 0] = occ[14, 14] = False
+    expect = dijkstra_ref(occ, (0, 0))[14, 14]
+    astar(occ, (0, 0), (14, 14))
+    prep = mod._prepared(occ)
+    prep.stamp = prep._STAMP_LIMIT - 1
+    for _ in range(3):  # the last stamp before the limit, the reset, and one after
+        res = astar(occ, (0, 0), (14, 14))
+        assert res.length == pytest.approx(expect) if np.isfinite(expect) else res.cells is None
+    assert prep.stamp == 2
+
+
+def test_distance_field_bad_goal() -> None:
+    occ = np.array([[False, True], [False, False]])
+    with pytest.raises(WorldError, match="inside an obstacle"):
+        distance_field(occ, (0, 1))
+    with pytest.raises(WorldError, match="outside"):
+        distance_field(occ, (2, 0))
+
+
 def test_bad_grid() -> None:
     with pytest.raises(WorldError, match="boolean"):
         astar(np.zeros((3, 3), dtype=int), (0, 0), (1, 1))
