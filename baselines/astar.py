@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from worldgen.errors import WorldError
+from worldgen.errors import ParameterError, WorldError
 from worldgen.grid import MOVE_COSTS, MOVES
 from worldgen.planning import Budget, Outcome, PlanResult, cells_to_trajectory
 from worldgen.world import Cell, World
@@ -367,6 +367,12 @@ def _check_cell(occ: np.ndarray, cell: Any, what: str) -> Cell:
     return ri, ci
 
 
+def _check_cap(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParameterError(f"the expansion cap must be a positive integer, got {value!r}")
+    return int(value)
+
+
 def _prepared(occ: np.ndarray) -> _Prepared:
     """The cached buffers for ``occ`` (rebuilt when the grid's shape or content changed)."""
     prep: _Prepared | None = getattr(_local, "prep", None)
@@ -388,14 +394,13 @@ def astar(occ: np.ndarray, start: Cell, goal: Cell, max_expansions: int | None =
     occ = _check_grid(occ)
     s = _check_cell(occ, start, "start")
     t = _check_cell(occ, goal, "goal")
-    if max_expansions is not None and int(max_expansions) < 1:
-        raise WorldError(f"max_expansions must be a positive integer, got {max_expansions!r}")
+    cap = 0 if max_expansions is None else _check_cap(max_expansions)
     prep = _prepared(occ)
     prep.alloc()
     stamp = prep.next_stamp()
     path, expanded, status, straight, diagonal = _astar_kernel(
         prep.moves, prep.wp, prep.flat(s), prep.flat(t), _DR, _DC, _COST, prep.g, prep.parent, prep.state,
-        prep.pos, prep.hn, prep.hk, stamp, 0 if max_expansions is None else int(max_expansions))
+        prep.pos, prep.hn, prep.hk, stamp, cap)
     if status != _STATUS_FOUND:
         return AStarResult(None, math.inf, int(expanded), capped=status == _STATUS_CAPPED)
     rows, cols = np.divmod(path, prep.wp)

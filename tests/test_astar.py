@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from baselines.astar import AStarPlanner, astar, distance_field
-from worldgen.errors import WorldError
+from worldgen.errors import ParameterError, WorldError
 from worldgen.grid import MOVES, SQRT2, is_valid_path, path_length
 from worldgen.movingai import read_map, read_scen
 from worldgen.planning import Budget, Outcome, Planner, trajectory_length
@@ -144,6 +144,9 @@ def test_expansion_cap() -> None:
     res = astar(occ, (49, 0), (49, 49), max_expansions=10)
     assert res.capped and res.cells is None and res.expanded == 10
     assert not astar(occ, (49, 0), (49, 49)).capped
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ParameterError, match="expansion cap"):
+            astar(occ, (49, 0), (49, 49), max_expansions=bad)
 
 
 @pytest.mark.parametrize("start, goal, message", [
