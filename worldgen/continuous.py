@@ -235,6 +235,10 @@ class ContinuousWorld:
         self.h = self.cell_size / self.k
         self._build_raster()
         self.exact_fallbacks = 0
+        # compile / load the numba kernels now, not inside a planner's timed callback
+        self.point_free(0.0, 0.0)
+        self.segment_free(0.0, 0.0, 0.0, 0.0)
+        self.exact_fallbacks = 0
 
     # ------------------------------------------------------------------ construction
     @classmethod
