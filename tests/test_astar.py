@@ -161,14 +161,14 @@ def test_bad_endpoints(start: tuple, goal: tuple, message: str) -> None:
 
 
 def test_stamp_wraparound() -> None:
-    from baselines import astar as mod
+    from worldgen.distance import prepared_grid
 
     rng = np.random.default_rng(5)
     occ = rng.random((15, 15)) < 0.25
     occ[0, 0] = occ[14, 14] = False
     expect = dijkstra_ref(occ, (0, 0))[14, 14]
     astar(occ, (0, 0), (14, 14))
-    prep = mod._prepared(occ)
+    prep = prepared_grid(occ)
     prep.stamp = prep._STAMP_LIMIT - 1
     for _ in range(3):  # the last stamp before the limit, the reset, and one after
         res = astar(occ, (0, 0), (14, 14))
