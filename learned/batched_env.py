@@ -1,0 +1,100 @@
+"""M independent copies of the grid MDP stepped at once in numpy.
+
+Same dynamics, rewards, episode ends and step cap as :class:`learned.gridenv.GridNavEnv` (the
+tests check it transition for transition). All agents share one read-only world and reward table;
+each has its own position, step counter and episode counter. An agent whose episode ends is reset
+to the start inside the same :meth:`BatchedGridEnv.step` call, so agents whose episodes end at
+different times keep stepping in lockstep. The environment itself is deterministic (fixed start);
+the agents' randomness lives in their own streams (:mod:`learned.dqn.rng`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from worldgen.errors import ParameterError
+from worldgen.world import World
+
+from .gridenv import CrashMode, GridDynamics, default_step_cap, make_grid_reward
+
+
+@dataclass
+class BatchStep:
+    """One lockstep transition of every agent.
+
+    ``next_flat`` is the state each transition led to (for replay; before any reset), ``state``
+    the state each agent is in now (the start for agents just reset). ``terminated`` (goal or
+    crash-ends) is what stops bootstrapping; ``done`` = terminated or truncated.
+    """
+
+    prev_flat: np.ndarray
+    next_flat: np.ndarray
+    reward: np.ndarray
+    crashed: np.ndarray
+    reached: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    done: np.ndarray
+    state: np.ndarray
+    episode_return: np.ndarray  # return of the episode that just ended (valid where done)
+    episode_steps: np.ndarray   # its length (valid where done)
+
+
+class BatchedGridEnv:
+    """``agents`` independent grid-MDP episodes on one world (see the module docstring)."""
+
+    def __init__(self, world: World, agents: int, reward: Any = None, reward_config: Any = None,
+                 step_cap: int | None = None, crash: CrashMode = "end") -> None:
+        if int(agents) < 1:
+            raise ParameterError(f"number of agents must be at least 1, got {agents!r}")
+        if crash not in ("end", "refuse"):
+            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
+        if step_cap is not None and int(step_cap) < 1:
+            raise ParameterError(f"step cap must be a positive integer, got {step_cap!r}")
+        if reward is None:
+            if reward_config is None:
+                from learned.rewards import RewardConfig
+
+                reward_config = RewardConfig()
+            reward = make_grid_reward(world, reward_config)
+        self.world = world
+        self.agents = int(agents)
+        self.reward = reward
+        self.dynamics = GridDynamics.from_world(world)
+        self.step_cap = default_step_cap(world) if step_cap is None else int(step_cap)
+        self.crash_mode: CrashMode = crash
+        self.state = np.full(self.agents, self.dynamics.start_flat, dtype=np.int64)
+        self.t = np.zeros(self.agents, dtype=np.int64)
+        self.ret = np.zeros(self.agents, dtype=np.float64)
+        self.episodes = np.zeros(self.agents, dtype=np.int64)
+
+    def reset(self) -> np.ndarray:
+        """Put every agent at the start; returns the (agents,) flat states."""
+        self.state[:] = self.dynamics.start_flat
+        self.t[:] = 0
+        self.ret[:] = 0.0
+        self.episodes[:] = 0
+        return self.state.copy()
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        """Apply one action per agent; agents whose episode ended are reset to the start."""
+        prev = self.state
+        nxt, crashed, reached = self.dynamics.step(prev, actions)
+        reward = np.asarray(self.reward.step_reward(prev, nxt, crashed, reached, crash_ends=self.crash_mode == "end"),
+                            dtype=np.float64).reshape(self.agents)
+        self.t += 1
+        self.ret += reward
+        terminated = reached | (crashed if self.crash_mode == "end" else np.zeros_like(crashed))
+        truncated = ~terminated & (self.t >= self.step_cap)
+        done = terminated | truncated
+        ep_ret = self.ret.copy()
+        ep_steps = self.t.copy()
+        state = np.where(done, self.dynamics.start_flat, nxt)
+        self.state = state
+        self.t[done] = 0
+        self.ret[done] = 0.0
+        self.episodes += done
+        return BatchStep(prev, nxt, reward, crashed, reached, terminated, truncated, done, state.copy(),
+                         ep_ret, ep_steps)

@@ -1,0 +1,112 @@
+"""Configuration of the DQN / Double DQN agents (paper Table 4, DESIGN.md "Planners and agents").
+
+Reading of N: Table 4 says "N is the size of N × N environment", i.e. the side of the map in
+cells. For a non-square H × W map we take N = max(H, W). So on the 20 × 20 fig13 world the
+mini-batch is 2N = 40 and the replay capacity N × 100000 = 2 000 000 transitions per agent.
+
+Where the paper is silent (documented choices, docs/dqn.md): Adam with learning rate 1e-3; hard
+target-network copy every 100 gradient updates; learning starts once a mini-batch is stored; one
+gradient update per environment step; step cap 4 (H + W) per episode; 300 episodes; convergence
+= moving average of success over 20 episodes ≥ 0.8 from then on.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any, Literal
+
+from worldgen.errors import ParameterError
+from worldgen.world import World
+
+Algo = Literal["dqn", "ddqn"]
+#: ``action-in``: the paper's 4-in/1-out Q(x, y, dx, dy); ``action-out``: the usual 2-in/8-out head.
+Head = Literal["action-in", "action-out"]
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Hyper-parameters of one DQN/DDQN agent; ``None`` fields are derived from the world."""
+
+    algo: Algo = "dqn"
+    head: Head = "action-in"
+    hidden: tuple[int, ...] = (128, 128)
+    gamma: float = 0.95
+    lr: float = 1e-3
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    adam_eps: float = 1e-8
+    batch_size: int | None = None        # None: 2N
+    capacity: int | None = None          # None: N × 100000
+    eps_start: float = 0.9
+    eps_step: float = 0.01               # decrease per finished episode
+    eps_min: float = 0.1
+    target_update: int = 100             # gradient updates between hard target copies
+    learning_starts: int | None = None   # stored transitions before learning; None: batch size
+    episodes: int = 300
+    step_cap: int | None = None          # None: learned.gridenv.default_step_cap
+    crash: Literal["end", "refuse"] = "end"
+    converge_window: int = 20
+    converge_threshold: float = 0.8
+
+    def __post_init__(self) -> None:
+        if self.algo not in ("dqn", "ddqn"):
+            raise ParameterError(f"algo must be 'dqn' or 'ddqn', got {self.algo!r}")
+        if self.head not in ("action-in", "action-out"):
+            raise ParameterError(f"Q head must be 'action-in' or 'action-out', got {self.head!r}")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
+        if not self.hidden or min(self.hidden) < 1:
+            raise ParameterError(f"hidden layer sizes must be positive, got {self.hidden!r}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ParameterError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if not self.lr > 0:
+            raise ParameterError(f"learning rate must be positive, got {self.lr!r}")
+        for name in ("batch_size", "capacity", "learning_starts", "step_cap"):
+            v = getattr(self, name)
+            if v is not None and int(v) < 1:
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if int(self.episodes) < 1:
+            raise ParameterError(f"episodes must be a positive integer, got {self.episodes!r}")
+        if int(self.target_update) < 1:
+            raise ParameterError(f"target_update must be a positive integer, got {self.target_update!r}")
+        if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
+            raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
+                                 f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
+        if self.crash not in ("end", "refuse"):
+            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
+        if int(self.converge_window) < 1 or not 0.0 < self.converge_threshold <= 1.0:
+            raise ParameterError("converge_window must be >= 1 and converge_threshold in (0, 1]")
+
+    def resolved(self, world: World) -> "DQNConfig":
+        """A copy with every ``None`` replaced by its world-derived default."""
+        from learned.gridenv import default_step_cap
+
+        n = max(world.shape)
+        batch = self.batch_size or 2 * n
+        return replace(self, batch_size=batch, capacity=self.capacity or n * 100_000,
+                       learning_starts=self.learning_starts or batch,
+                       step_cap=self.step_cap or default_step_cap(world))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["adam_betas"] = list(self.adam_betas)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "DQNConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ParameterError(f"unknown DQN config keys: {', '.join(sorted(unknown))}")
+        d = dict(d)
+        if "hidden" in d:
+            d["hidden"] = tuple(d["hidden"])
+        if "adam_betas" in d:
+            d["adam_betas"] = tuple(d["adam_betas"])
+        return cls(**d)
+
+    def epsilon(self, episodes_done: Any) -> Any:
+        """ε for an agent that has finished ``episodes_done`` episodes (scalar or array)."""
+        import numpy as np
+
+        e = self.eps_start - self.eps_step * np.asarray(episodes_done, dtype=np.float64)
+        return np.maximum(self.eps_min, np.round(e, 12))

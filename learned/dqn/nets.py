@@ -1,0 +1,81 @@
+"""M independent Q networks as stacked tensors, and an Adam that keeps them independent.
+
+Layer ``i`` of all agents is one weight tensor (M, in, out) and one bias (M, 1, out); a forward
+pass is a chain of ``torch.baddbmm``. Nothing couples agents: the loss is a sum of per-agent
+losses, so each agent's gradient is its own, and :class:`StackedAdam` is elementwise (with a
+per-agent step count and an optional mask that freezes agents that finished training).
+
+Heads: ``action-out`` maps [x, y] to 8 Q values; ``action-in`` (the paper's) maps
+[x, y, dx, dy] to one Q value, evaluated for the 8 unit steps to get all Q values.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+
+from learned.gridenv import MOVE_DXDY
+
+Params = list[torch.Tensor]  # [W0, b0, W1, b1, ...]
+
+
+def layer_sizes(head: str, hidden: Sequence[int]) -> list[int]:
+    """Input, hidden and output widths of a head."""
+    return ([4] if head == "action-in" else [2]) + list(hidden) + ([1] if head == "action-in" else [8])
+
+
+def init_agent_params(seed: int, sizes: Sequence[int]) -> Params:
+    """One agent's weights, PyTorch's nn.Linear default law U(±1/sqrt(fan_in)), from its own seed.
+
+    Weights are (in, out) (transposed with respect to nn.Linear), biases (1, out).
+    """
+    g = torch.Generator().manual_seed(int(seed))
+    out: Params = []
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        bound = 1.0 / math.sqrt(fan_in)
+        out.append(torch.empty(fan_in, fan_out).uniform_(-bound, bound, generator=g))
+        out.append(torch.empty(1, fan_out).uniform_(-bound, bound, generator=g))
+    return out
+
+
+def stack_params(per_agent: Sequence[Params]) -> Params:
+    """Stack M agents' parameter lists into (M, ...) tensors."""
+    return [torch.stack([p[i] for p in per_agent]).contiguous() for i in range(len(per_agent[0]))]
+
+
+def mlp(params: Params, x: torch.Tensor) -> torch.Tensor:
+    """Stacked MLP with ReLU between layers: x (M, K, in) -> (M, K, out)."""
+    n = len(params) // 2
+    for i in range(n):
+        x = torch.baddbmm(params[2 * i + 1], x, params[2 * i])
+        if i < n - 1:
+            x = torch.relu(x)
+    return x
+
+
+_DXDY = torch.from_numpy(MOVE_DXDY)
+
+
+def q_all(params: Params, head: str, pos: torch.Tensor) -> torch.Tensor:
+    """Q values of the 8 actions at positions pos (M, K, 2) -> (M, K, 8)."""
+    if head == "action-out":
+        return mlp(params, pos)
+    m, k, _ = pos.shape
+    x = torch.cat([pos[:, :, None, :].expand(m, k, 8, 2), _DXDY.expand(m, k, 8, 2)], dim=-1)
+    return mlp(params, x.reshape(m, k * 8, 4)).reshape(m, k, 8)
+
+
+def q_taken(params: Params, head: str, pos: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Q(s, a) for the taken actions: pos (M, K, 2), actions (M, K) int64 -> (M, K)."""
+    if head == "action-out":
+        return mlp(params, pos).gather(2, actions[:, :, None])[:, :, 0]
+    x = torch.cat([pos, _DXDY[actions]], dim=-1)
+    return mlp(params, x)[:, :, 0]
+
+
+def make_optimizer(params: Params, lr: float, betas: tuple[float, float], eps: float) -> torch.optim.Optimizer:
+    """Adam over the stacked parameters: elementwise, so each agent's update depends only on its own
+    gradients and moments (no global norm clipping or other coupling). The fused CPU kernel does
+    it in one pass over the weights."""
+    return torch.optim.Adam(params, lr=lr, betas=betas, eps=eps, fused=True)

@@ -1,0 +1,281 @@
+"""Train M independent DQN / Double DQN agents at once on one grid world.
+
+Per agent: its own weights, target network, Adam state (elementwise over the stacked tensors),
+replay memory (a row of :class:`StackedReplay`), ε schedule (by its own finished-episode count) and
+random streams (:class:`AgentStreams`, keyed by the agent's seed). The M agents share only the
+world, the reward table and the tensor operations. When an agent finishes ``config.episodes``
+episodes its weights are taken as its result (after that step's update); it keeps computing in
+the lockstep batch (that costs nothing extra) but nothing it does afterwards is recorded or kept,
+and it cannot influence the others. Training ends when every agent has finished.
+
+Per environment step and agent, in this order (Algorithm 2; a plain single-agent implementation in
+tests/test_dqn.py follows the same order and random draws and matches update for update):
+
+1. two exploration draws u0, u1: with probability ε (u0 < ε) the action is floor(8 u1), else
+   argmax_a Q(s, a) (first maximum);
+2. the environment step, the transition (s, a, r, s', terminal) stored;
+3. once ``learning_starts`` transitions are stored, one gradient update on B = batch_size
+   transitions drawn uniformly (B sampling draws): loss = mean over the batch of the squared TD
+   error (eq. 4), target r + γ (1 − terminal) max_a' Q⁻(s', a') (DQN) or
+   Q⁻(s', argmax_a' Q(s', a')) (Double DQN); Adam step; every ``target_update`` updates the
+   target network is set to the online one.
+
+Crashed, goal and step-cap ends reset the agent to the start; only goal and crash ends are
+terminal (a step-cap end still bootstraps).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, is_dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from worldgen.errors import ParameterError
+from worldgen.planning import Outcome
+from worldgen.world import World
+
+from learned.batched_env import BatchedGridEnv
+from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, position_table
+
+from .config import DQNConfig
+from .metrics import episodes_to_converge
+from .nets import Params, init_agent_params, layer_sizes, make_optimizer, q_all, q_taken, stack_params
+from .replay import StackedReplay
+from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
+
+
+#: Largest per-run table of target Q values (M × cells × 8 float32) kept instead of target passes.
+TARGET_TABLE_BYTES = 256 * 2**20
+
+
+@dataclass
+class Progress:
+    """Snapshot passed to the progress callback."""
+
+    env_steps: int                  # lockstep steps so far
+    agent_steps: int                # transitions of agents still training
+    episodes_done: np.ndarray       # (M,) finished episodes per agent
+    recent_success: float           # mean success over the agents' last few episodes
+    elapsed_s: float
+    total_episodes: int
+
+
+@dataclass
+class TrainResult:
+    """Everything a training run produced (curves are agents × episodes)."""
+
+    world: World
+    config: DQNConfig
+    seeds: list[int]
+    params: Params
+    returns: np.ndarray
+    success: np.ndarray
+    crashed: np.ndarray
+    steps: np.ndarray
+    epsilon: np.ndarray
+    losses: np.ndarray              # (updates, M) mean squared TD error per update (NaN: frozen agent)
+    episodes_to_converge: np.ndarray
+    rollout: RolloutResult
+    agent_steps: int
+    env_steps: int
+    wall_s: float
+    reward_config: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def agents(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def agent_steps_per_s(self) -> float:
+        return self.agent_steps / self.wall_s if self.wall_s > 0 else float("nan")
+
+    def outcome_counts(self) -> dict[str, int]:
+        out = {o.value: 0 for o in (Outcome.REACHED, Outcome.TRAPPED, Outcome.CRASHED)}
+        for o in self.rollout.outcomes:
+            out[o.value] += 1
+        return out
+
+
+def greedy_policy(params: Params, head: str, pos_table: torch.Tensor) -> Callable[[np.ndarray], np.ndarray]:
+    """The stacked agents' greedy policy on flat cells: (M,) cells -> (M,) actions."""
+
+    def act(flat: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            q = q_all(params, head, pos_table[torch.from_numpy(np.asarray(flat, dtype=np.int64))][:, None, :])
+        return q[:, 0, :].argmax(-1).numpy()
+
+    return act
+
+
+def evaluate_greedy(world: World, params: Params, head: str, max_steps: int) -> RolloutResult:
+    """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed)."""
+    pos = torch.from_numpy(position_table(world.shape))
+    return greedy_rollout(GridDynamics.from_world(world), greedy_policy(params, head, pos),
+                          params[0].shape[0], max_steps)
+
+
+class BatchedDQNTrainer:
+    """M agents, one per seed; see the module docstring for the exact update."""
+
+    def __init__(self, world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
+                 reward_config: Any = None) -> None:
+        if len(seeds) < 1:
+            raise ParameterError("need at least one agent seed")
+        self.world = world
+        self.cfg = config.resolved(world)
+        self.seeds = [int(s) for s in seeds]
+        self.m = len(self.seeds)
+        self.reward_config = reward_config
+        self.env = BatchedGridEnv(world, self.m, reward=reward, reward_config=reward_config,
+                                  step_cap=self.cfg.step_cap, crash=self.cfg.crash)
+        sizes = layer_sizes(self.cfg.head, self.cfg.hidden)
+        self.online = stack_params([init_agent_params(init_seed(s), sizes) for s in self.seeds])
+        for p in self.online:
+            p.requires_grad_(True)
+        self.target = [p.detach().clone() for p in self.online]
+        self.opt = make_optimizer(self.online, self.cfg.lr, self.cfg.adam_betas, self.cfg.adam_eps)
+        self.replay = StackedReplay(self.m, self.cfg.capacity, self.env.dynamics.num_cells)
+        seeds_arr = np.array(self.seeds, dtype=np.uint64)
+        self.explore = AgentStreams(seeds_arr, EXPLORE)
+        self.sample = AgentStreams(seeds_arr, SAMPLE)
+        self.pos = torch.from_numpy(position_table(world.shape))
+        self.updates = 0
+        # The target network is constant between copies, so its Q values at every cell are
+        # computed once per copy and looked up (when the table is small), instead of a forward
+        # pass over every mini-batch.
+        self.use_table = self.m * self.env.dynamics.num_cells * 8 * 4 <= TARGET_TABLE_BYTES
+        self.target_q: torch.Tensor | None = None
+        self._refresh_target()
+
+    def _refresh_target(self) -> None:
+        with torch.no_grad():
+            for t, p in zip(self.target, self.online):
+                t.copy_(p)
+            if self.use_table:
+                self.target_q = q_all(self.target, self.cfg.head, self.pos.expand(self.m, -1, -1))
+
+    def _target_values(self, s2: np.ndarray, pos_s2: torch.Tensor) -> torch.Tensor:
+        """Q⁻(s', ·) for the mini-batch: (M, B, 8)."""
+        if self.target_q is not None:
+            idx = torch.from_numpy(s2.astype(np.int64))
+            return self.target_q.gather(1, idx[:, :, None].expand(-1, -1, 8))
+        return q_all(self.target, self.cfg.head, pos_s2)
+
+    def _update(self) -> np.ndarray:
+        cfg = self.cfg
+        idx = np.floor(self.sample.uniform(cfg.batch_size) * self.replay.size).astype(np.int64)
+        s, a, r, s2, term = self.replay.gather(idx)
+        pos_s = self.pos[torch.from_numpy(s.astype(np.int64))]
+        pos_s2 = self.pos[torch.from_numpy(s2.astype(np.int64))]
+        a_t = torch.from_numpy(a.astype(np.int64))
+        with torch.no_grad():
+            q2_target = self._target_values(s2, pos_s2)
+            if cfg.algo == "ddqn":
+                a2 = q_all(self.online, cfg.head, pos_s2).argmax(-1, keepdim=True)
+                v2 = q2_target.gather(2, a2)[:, :, 0]
+            else:
+                v2 = q2_target.max(-1).values
+            y = torch.from_numpy(r) + cfg.gamma * (1.0 - torch.from_numpy(term.astype(np.float32))) * v2
+        self.opt.zero_grad(set_to_none=True)
+        q = q_taken(self.online, cfg.head, pos_s, a_t)
+        per_agent = ((q - y) ** 2).mean(1)
+        per_agent.sum().backward()
+        self.opt.step()
+        self.updates += 1
+        if self.updates % cfg.target_update == 0:
+            self._refresh_target()
+        return per_agent.detach().numpy()
+
+    def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200,
+            max_env_steps: int | None = None) -> TrainResult:
+        """Train until every agent has finished its episodes (or ``max_env_steps`` lockstep steps,
+        after which unfinished agents keep their current weights and unplayed episodes stay 0)."""
+        cfg, m, E = self.cfg, self.m, self.cfg.episodes
+        rows = np.arange(m)
+        returns = np.zeros((m, E))
+        success = np.zeros((m, E), dtype=bool)
+        crashed = np.zeros((m, E), dtype=bool)
+        steps = np.zeros((m, E), dtype=np.int64)
+        eps_rec = np.zeros((m, E))
+        ep_crash = np.zeros(m, dtype=bool)
+        done_eps = np.zeros(m, dtype=np.int64)
+        losses: list[np.ndarray] = []
+        final = [torch.zeros_like(p, requires_grad=False) for p in self.online]
+        state = self.env.reset()
+        agent_steps = env_steps = 0
+        t0 = time.perf_counter()
+        while True:
+            active = done_eps < E
+            if not active.any() or (max_env_steps is not None and env_steps >= max_env_steps):
+                break
+            eps = cfg.epsilon(done_eps)
+            u = self.explore.uniform(2)
+            with torch.no_grad():
+                q = q_all(self.online, cfg.head, self.pos[torch.from_numpy(state)][:, None, :])
+            greedy = q[:, 0, :].argmax(-1).numpy()
+            act = np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
+            st = self.env.step(act)
+            self.replay.add(st.prev_flat, act, st.reward, st.next_flat, st.terminated)
+            ep_crash |= st.crashed
+            env_steps += 1
+            agent_steps += int(active.sum())
+            fin = st.done & active
+            if fin.any():
+                k, j = rows[fin], done_eps[fin]
+                returns[k, j] = st.episode_return[fin]
+                success[k, j] = st.reached[fin]
+                crashed[k, j] = ep_crash[fin]
+                steps[k, j] = st.episode_steps[fin]
+                eps_rec[k, j] = eps[fin]
+                done_eps[fin] += 1
+            ep_crash[st.done] = False
+            state = st.state
+            if self.replay.size >= cfg.learning_starts:
+                l = self._update()
+                l[~active] = np.nan
+                losses.append(l)
+            just = fin & (done_eps == E)
+            if just.any():
+                k = torch.from_numpy(rows[just])
+                with torch.no_grad():
+                    for f, p in zip(final, self.online):
+                        f[k] = p[k]
+            if progress is not None and env_steps % progress_every == 0:
+                progress(self._snapshot(env_steps, agent_steps, done_eps, success, t0))
+        wall = time.perf_counter() - t0
+        if progress is not None:
+            progress(self._snapshot(env_steps, agent_steps, done_eps, success, t0))
+        with torch.no_grad():
+            for f, p in zip(final, self.online):
+                f[torch.from_numpy(rows[done_eps < E])] = p[torch.from_numpy(rows[done_eps < E])]
+        params = final
+        rollout = evaluate_greedy(self.world, params, cfg.head, cfg.step_cap)
+        conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
+        rc = self.reward_config
+        rc_dict = None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc))
+        return TrainResult(self.world, cfg, self.seeds, params, returns, success, crashed, steps, eps_rec,
+                           np.array(losses, dtype=np.float32).reshape(-1, m), conv, rollout,
+                           agent_steps, env_steps, wall, rc_dict)
+
+    def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
+                  t0: float) -> Progress:
+        w = self.cfg.converge_window
+        vals = [success[k, max(0, n - w):n].mean() for k, n in enumerate(done_eps) if n > 0]
+        return Progress(env_steps, agent_steps, done_eps.copy(), float(np.mean(vals)) if vals else 0.0,
+                        time.perf_counter() - t0, self.cfg.episodes)
+
+
+def train_agents(world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
+                 reward_config: Any = None, progress: Callable[[Progress], None] | None = None) -> TrainResult:
+    """Train one agent per seed with the batched trainer (see :class:`BatchedDQNTrainer`)."""
+    return BatchedDQNTrainer(world, config, seeds, reward=reward, reward_config=reward_config).run(progress)
+
+
+def agent_seeds(seed: int, agents: int) -> list[int]:
+    """Seeds of ``agents`` agents of a run with master seed ``seed`` (prefix-stable in ``agents``)."""
+    if agents < 1:
+        raise ParameterError(f"number of agents must be at least 1, got {agents}")
+    return [int(x) for x in np.random.SeedSequence(int(seed)).generate_state(agents, dtype=np.uint32)]
