@@ -9,8 +9,8 @@
 - The main process is the only writer; each finished cell is one transaction, so killing the
   run loses at most the cells in flight (see :mod:`evaluation.store`).
 - A failing cell is recorded with its error and the others go on; a worker process that dies
-  (a crash in native code) is replaced, and the cells it may have been running are retried once
-  and then recorded as errors.
+  (a crash in native code) breaks the pool: the cells that were pending in it are rerun one at a
+  time in fresh one-worker pools, so only the cell that kills its worker is recorded as an error.
 """
 from __future__ import annotations
 
@@ -128,49 +128,53 @@ def _run_pool(work: list[tuple[Cell, tuple[int, ...]]], jobs: int, exp: Experime
               progress: Progress, task: Any) -> None:
     ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold torch/OMPL threads
     queue = list(work)
-    retries: dict[int, int] = {}
-    while queue:
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(queue)), mp_context=ctx,
-                                   initializer=_init_worker, initargs=(exp.plugins,))
-        futures: dict[Future[list[harness.RunRecord]], int] = {}
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(queue)), mp_context=ctx,
+                               initializer=_init_worker, initargs=(exp.plugins,))
+    futures: dict[Future[list[harness.RunRecord]], int] = {}
+    try:
+        for i, (cell, seeds) in enumerate(queue):
+            futures[pool.submit(_work, cell, seeds)] = i
+        broken: list[int] = []
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            running = sum(1 for f in pending if f.running())
+            for f in finished:
+                i = futures[f]
+                cell, seeds = queue[i]
+                try:
+                    recs = f.result()
+                except BrokenProcessPool:
+                    broken.append(i)
+                    continue
+                except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
+                    recs = [harness._error(harness._record(cell, s), exc) for s in seeds]
+                record(cell, recs)
+                advance(running)
+            if not finished:
+                progress.update(task, running=running)
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.kill()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    # A dead worker breaks the whole pool and every cell pending in it; rerun those cells one at
+    # a time, each in a fresh one-worker pool, so that only the cell that kills its worker fails.
+    for i in sorted(broken):
+        cell, seeds = queue[i]
+        record(cell, _run_isolated(cell, seeds, ctx, exp.plugins))
+        advance(0)
+
+
+def _run_isolated(cell: Cell, seeds: tuple[int, ...], ctx: Any, plugins: tuple[str, ...]) -> list[harness.RunRecord]:
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=(plugins,)) as pool:
         try:
-            for i, (cell, seeds) in enumerate(queue):
-                futures[pool.submit(_work, cell, seeds)] = i
-            broken: list[int] = []
-            pending = set(futures)
-            while pending:
-                finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                running = sum(1 for f in pending if f.running())
-                for f in finished:
-                    i = futures[f]
-                    cell, seeds = queue[i]
-                    try:
-                        recs = f.result()
-                    except BrokenProcessPool:
-                        broken.append(i)
-                        continue
-                    except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
-                        recs = [harness._error(harness._record(cell, s), exc) for s in seeds]
-                    record(cell, recs)
-                    advance(running)
-                if not finished:
-                    progress.update(task, running=running)
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in list(getattr(pool, "_processes", {}).values()):
-                p.kill()
-            raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-        next_queue = []
-        for i in sorted(broken):
-            cell, seeds = queue[i]
-            key = id(cell)
-            retries[key] = retries.get(key, 0) + 1
-            if retries[key] > 1:
-                err = RuntimeError("the worker process died while running this cell (twice)")
-                record(cell, [harness._error(harness._record(cell, s), err) for s in seeds])
-                advance(0)
-            else:
-                next_queue.append((cell, seeds))
-        queue = next_queue
+            return pool.submit(_work, cell, seeds).result()
+        except BrokenProcessPool:
+            err: BaseException = RuntimeError("the worker process died while running this cell "
+                                              "(a crash in native code, or killed)")
+        except Exception as exc:  # noqa: BLE001
+            err = exc
+    return [harness._error(harness._record(cell, s), err) for s in seeds]

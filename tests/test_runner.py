@@ -1,0 +1,167 @@
+"""Runner: jobs-invariant results, failures recorded without stopping others, resume, kill -9 and resume."""
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import eval_plugin  # noqa: F401
+from evaluation.experiment import parse_experiment, validate
+from evaluation.runner import pending_work, run_experiment
+from evaluation.store import Store
+
+HERE = Path(__file__).resolve().parent
+
+EXP = """
+name = "runner"
+plugins = ["eval_plugin"]
+worlds = ["evaltest-open", "evaltest-wall"]
+chunk = 2
+[[planner]]
+name = "evaltest-walk"
+seeds = 6
+budget = { steps = 300 }
+[[planner]]
+name = "evaltest-line"
+seeds = 2
+[[planner]]
+name = "evaltest-boom"
+params = { bad_seed = 1 }
+seeds = 3
+[[agent]]
+algo = "evaltest-toy"
+agents = 4
+config = { reward = "cumulative", episodes = 30 }
+"""
+
+_TIMING = {"time_s", "wall_s", "started_at", "finished_at", "train_wall_s", "host", "git_rev", "versions", "experiment"}
+
+
+def _rows(store: Store) -> dict[str, dict]:
+    rows = store.runs(trajectories=True)
+    out = {}
+    for r in rows:
+        r = {k: v for k, v in r.items() if k not in _TIMING}
+        r["trajectory"] = np.asarray(r["trajectory"]).tolist()
+        out[r["run_key"]] = r
+    return out
+
+
+def test_results_do_not_depend_on_jobs(tmp_path: Path) -> None:
+    a = Store(tmp_path / "a.db")
+    b = Store(tmp_path / "b.db")
+    s1 = run_experiment(validate(parse_experiment(EXP, "e")), a, jobs=1, show_progress=False)
+    s2 = run_experiment(validate(parse_experiment(EXP, "e")), b, jobs=2, show_progress=False)
+    assert s1.total_runs == s2.total_runs == 2 * (6 + 2 + 3 + 4)
+    ra, rb = _rows(a), _rows(b)
+    assert ra == rb and len(ra) == s1.total_runs
+    ka = sorted(ra)
+    assert a.curves(ka).keys() == b.curves(ka).keys()
+    for k, c in a.curves(ka).items():
+        for name, arr in c.items():
+            np.testing.assert_array_equal(arr, b.curves([k])[k][name])
+
+
+def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path: Path) -> None:
+    store = Store(tmp_path / "s.db")
+    summary = run_experiment(validate(parse_experiment(EXP, "e")), store, jobs=1, show_progress=False)
+    rows = store.runs()
+    errs = [r for r in rows if r["status"] == "error"]
+    assert summary.error_runs == len(errs) == 2          # seed 1 of boom, on both worlds
+    assert all(r["planner"] == "evaltest-boom" and r["seed"] == 1 and "boom on seed 1" in r["error"] for r in errs)
+    assert summary.done_runs == len(rows) - 2
+    # the straight line crashes through the wall: the harness re-check overrides the claim
+    line_wall = [r for r in rows if r["planner"] == "evaltest-line" and r["world"] == "evaltest-wall"]
+    assert all(r["claimed_outcome"] == "reached" and r["outcome"] == "crashed" for r in line_wall)
+    # resume: only the error rows are run again
+    exp = validate(parse_experiment(EXP, "e"))
+    work, skipped = pending_work(exp, store)
+    assert skipped == len(rows) - 2 and sum(len(s) for _, s in work) == 2
+    again = run_experiment(exp, store, jobs=1, show_progress=False)
+    assert again.skipped_runs == len(rows) - 2 and again.error_runs == 2 and again.done_runs == 0
+
+
+def test_a_dying_worker_is_recorded_as_an_error(tmp_path: Path) -> None:
+    text = ('name = "die"\nplugins = ["eval_plugin"]\nworlds = ["evaltest-open"]\nchunk = 1\n'
+            '[[planner]]\nname = "evaltest-die"\nseeds = 3\n')
+    store = Store(tmp_path / "d.db")
+    summary = run_experiment(validate(parse_experiment(text, "e")), store, jobs=2, show_progress=False)
+    rows = {r["seed"]: r for r in store.runs()}
+    assert rows[0]["status"] == "error" and "worker process died" in rows[0]["error"]
+    assert rows[1]["status"] == rows[2]["status"] == "ok"
+    assert summary.error_runs == 1 and summary.done_runs == 2
+
+
+KILL_EXP = """
+name = "killme"
+plugins = ["eval_plugin"]
+worlds = ["evaltest-open", "evaltest-wall"]
+chunk = 1
+[[planner]]
+name = "evaltest-line"
+params = { sleep = 0.25 }
+seeds = 16
+"""
+
+
+def _count(db: Path) -> int:
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)
+        try:
+            return con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+def test_kill_minus_9_mid_run_then_resume(tmp_path: Path) -> None:
+    exp_file = tmp_path / "kill.toml"
+    exp_file.write_text(KILL_EXP)
+    db = tmp_path / "kill.db"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "evaluation.cli.main", "run", str(exp_file), "--db", str(db), "--jobs", "2",
+           "--no-report", "--quiet"]
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while _count(db) < 3 and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)   # the run and its workers, as kill -9 of the job would
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    total = 32
+    with Store(db) as store:
+        assert store.integrity_ok()
+        rows = store.runs()
+        killed_at = len(rows)
+        assert 3 <= killed_at < total
+        assert all(r["status"] == "ok" and r["outcome"] in ("reached", "crashed") for r in rows)
+        before = {r["run_key"]: r["finished_at"] for r in rows}
+    done = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{total - killed_at} runs done, {killed_at} already stored, 0 failed" in " ".join(done.stdout.split())
+    with Store(db) as store:
+        assert store.integrity_ok()
+        rows = store.runs()
+        assert len(rows) == total and len({(r["world"], r["seed"]) for r in rows}) == total
+        # the runs stored before the kill were not redone
+        assert all(r["finished_at"] == before[r["run_key"]] for r in rows if r["run_key"] in before)
+
+
+def test_bad_jobs_value_is_a_clear_error(tmp_path: Path) -> None:
+    from worldgen.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="--jobs must be at least 1"):
+        run_experiment(validate(parse_experiment(EXP, "e")), Store(tmp_path / "x.db"), jobs=0, show_progress=False)
