@@ -481,3 +481,53 @@ def validate_trajectory(cw: ContinuousWorld, trajectory: np.ndarray) -> Trajecto
                                f"({t[min(i + 1, len(t) - 1), 0]:.3f}, {t[min(i + 1, len(t) - 1), 1]:.3f}) m has clearance "
                                f"{c[i]:.4f} m < disc radius {cw.radius:.4f} m", mc)
     return TrajectoryCheck(True, None, "", mc)
+
+
+_CACHE: dict[tuple[str, float, int], ContinuousWorld] = {}
+
+
+def continuous_world(world: World, radius_cells: float = DEFAULT_RADIUS_CELLS) -> ContinuousWorld:
+    """A cached :meth:`ContinuousWorld.from_world` (by world content, radius and geometry source)."""
+    key = (world.content_hash(), float(radius_cells), id(world.metadata.get("obstacle_polygons")))
+    cw = _CACHE.get(key)
+    if cw is None or cw.world.metadata.get("obstacle_polygons") is not world.metadata.get("obstacle_polygons"):
+        if len(_CACHE) >= 16:
+            _CACHE.pop(next(iter(_CACHE)))
+        cw = ContinuousWorld.from_world(world, radius_cells=radius_cells)
+        _CACHE[key] = cw
+    return cw
+
+
+def start_point(world: World) -> np.ndarray:
+    """The one-point trajectory (1,2) at the start cell's centre, for runs that never moved."""
+    return np.asarray([world.cell_to_xy(world.start)], dtype=float)
+
+
+def checked_result(cw: ContinuousWorld, planner: str, trajectory: np.ndarray, time_s: float,
+                   stats: dict[str, Any], params: dict[str, Any], *, outcome: "Outcome | None" = None,
+                   cells: list[tuple[int, int]] | None = None) -> "PlanResult":
+    """Build a :class:`PlanResult`; a claimed ``reached`` must pass :func:`validate_trajectory`.
+
+    A reached trajectory must also start at the start cell's centre and end at the goal cell's
+    centre (to 1e-9 cells); otherwise, or when a segment collides, the outcome becomes
+    ``crashed`` and ``stats["invalid_reason"]`` says why. Other outcomes are passed through.
+    """
+    from .planning import Outcome, PlanResult, trajectory_length
+
+    outcome = Outcome.REACHED if outcome is None else outcome
+    traj = np.asarray(trajectory, dtype=float).reshape(-1, 2)
+    stats = dict(stats)
+    if outcome is Outcome.REACHED:
+        chk = validate_trajectory(cw, traj)
+        tol = 1e-9 * cw.cell_size + 1e-9
+        if chk.ok:
+            if np.linalg.norm(traj[0] - cw.world.cell_to_xy(cw.world.start)) > tol:
+                chk = TrajectoryCheck(False, 0, "trajectory does not begin at the start", chk.min_clearance)
+            elif np.linalg.norm(traj[-1] - cw.world.cell_to_xy(cw.world.goal)) > tol:
+                chk = TrajectoryCheck(False, len(traj) - 1, "trajectory does not end at the goal", chk.min_clearance)
+        stats["min_clearance_m"] = chk.min_clearance
+        if not chk.ok:
+            outcome = Outcome.CRASHED
+            stats["invalid_reason"] = chk.reason
+    length = trajectory_length(traj) if len(traj) else float("inf")
+    return PlanResult(planner, outcome, traj, length, time_s, cells, stats, params)

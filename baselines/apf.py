@@ -1,0 +1,258 @@
+"""Artificial potential fields in the continuous world: APF and APF-RS (region-segmentation targets).
+
+APF (Khatib 1986). At the disc centre ``p`` (cell units) the force is
+
+- attraction toward the target ``t``: ``k_att * (t - p) / |t - p|`` (conic: constant magnitude);
+- repulsion, summed over the obstacles (the occupancy grid's merged rectangles) and the four
+  sides of the map frame, from each one within the influence radius ``rho0``:
+  ``k_rep * (1/rho - 1/rho0) / rho**2`` along the unit vector from the obstacle's nearest point,
+  where ``rho`` is the clearance of the disc's edge from that obstacle (distance minus the
+  radius, floored at 1e-3 cells). Summing (rather than taking only the nearest obstacle) keeps
+  the field smooth at corridor mouths, where the nearest obstacle switches back and forth.
+
+Each step moves ``step`` cells along the force. A step whose swept disc would collide (exact
+segment test) is halved up to three times; if none is free the UAV stays put (the trap test then
+sees a revisit). The run ends:
+
+- ``reached`` when the disc centre is within ``goal_tol`` cells of the goal and the straight final
+  segment to the goal centre is free (the whole trajectory then passes the shared validator);
+- ``trapped`` when the shared detector (:mod:`worldgen.progress`) finds a stall (no gain of
+  ``min_gain`` cells in geodesic cost-to-go over ``window`` steps), a revisit (back within
+  ``revisit_tol`` cells of a position at least 4 steps old, with the same target), or the step
+  cap ``max_steps`` is hit;
+- ``failed`` when the goal is unreachable (infinite cost-to-go at the start): nothing to try.
+
+APF-RS is the same planner with the attractive target taken from region segmentation
+(:mod:`worldgen.segmentation`): the next border part on the border graph's route from the UAV's
+cell to the goal (the part's free cell nearest its centroid), switching to the next part on
+arrival (the UAV's cell is in the part, or within ``arrive_tol`` cells of its target point), and
+to the goal once the route is empty (the UAV shares a component of a region with the goal). The
+route is recomputed from the UAV's cell at each switch. Steering uses only the segmentation's
+connectivity; the geodesic field is used only by the shared trap test, identically for both.
+
+Defaults (cells): step 0.2, k_att 1, k_rep 0.02, rho0 0.5, goal_tol 0.5, arrive_tol 0.5, window =
+(H + W) / step steps, min_gain 0.5, revisit_tol step / 50, max_steps = 6 (H + W) / step; APF-RS's
+region size N and parts λ from the world's ``metadata["segmentation"]`` (else 6 and 2), or given.
+k_rep and rho0 are chosen so that a one-cell corridor, the narrowest passage of a grid world, is
+passable for the default disc: on a corridor's centre line (disc edge 0.25 cell from each wall)
+each wall pushes 0.64, less than the unit pull, and the two cancel; one wall's push exceeds the
+pull only when the disc edge is closer than about 0.22 cell. revisit_tol is small because a fixed-step APF
+creeping through a corridor chatters sideways while it advances a few thousandths of a cell per
+step; a true equilibrium cycle repeats to far better than that (and the stall window catches
+the rest).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from worldgen.continuous import DEFAULT_RADIUS_CELLS, checked_result, continuous_world, merge_rectangles, start_point
+from worldgen.distance import distance_field
+from worldgen.errors import ParameterError
+from worldgen.planning import Budget, Outcome, PlanResult
+from worldgen.progress import ProgressMonitor, ProgressParams
+from worldgen.world import World
+
+__all__ = ["APFPlanner", "APFParams"]
+
+
+@dataclass(frozen=True)
+class APFParams:
+    """APF settings; lengths in cells. ``window``/``max_steps`` 0 = derived from the map size."""
+
+    step: float = 0.2
+    k_att: float = 1.0
+    k_rep: float = 0.02
+    rho0: float = 0.5
+    radius: float = DEFAULT_RADIUS_CELLS
+    goal_tol: float = 0.5
+    arrive_tol: float = 0.5
+    window: int = 0
+    min_gain: float = 0.5
+    revisit_tol: float = 0.0
+    max_steps: int = 0
+    region: int = 0
+    parts: int = 0
+
+    def __post_init__(self) -> None:
+        for k in ("step", "k_att", "rho0", "goal_tol", "arrive_tol"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"APF {k}={v}: must be a positive number")
+        for k in ("k_rep", "radius", "min_gain", "revisit_tol"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"APF {k}={v}: must be >= 0")
+        for k in ("window", "max_steps", "region", "parts"):
+            if getattr(self, k) < 0:
+                raise ParameterError(f"APF {k}={getattr(self, k)}: must be >= 0 (0 = automatic)")
+
+
+class _RSTargets:
+    """Attractive targets from region segmentation: next border part on the route, then the goal."""
+
+    def __init__(self, world: World, params: APFParams) -> None:
+        from worldgen.segmentation import SegmentationParams, segment
+
+        self.world = world
+        sp = SegmentationParams.from_metadata(world.metadata, params.region or None, params.parts or None)
+        self.seg = segment(world.occ, sp, world.goal)
+        self.region, self.parts = sp.region, sp.parts
+        self.goal = world.goal
+        self.node: int = -1          # -1: the goal itself
+        self._points: dict[int, tuple[float, float]] = {}
+        self.switches = 0
+
+    def point(self, node: int) -> tuple[float, float]:
+        """Target point (cells) of a border part: its free cell nearest the part's centroid."""
+        pt = self._points.get(node)
+        if pt is None:
+            cells = self.seg.node_cells(node)
+            cells = cells[~self.world.occ[cells[:, 0], cells[:, 1]]]
+            cen = cells.mean(axis=0)
+            r, c = cells[int(np.argmin(((cells - cen) ** 2).sum(axis=1)))]
+            pt = (c + 0.5, r + 0.5)
+            self._points[node] = pt
+        return pt
+
+    def replan(self, cell: tuple[int, int]) -> bool:
+        """Pick the next target from the UAV's cell; False when no route exists."""
+        route = self.seg.route(cell, self.goal)
+        if route is None:
+            return False
+        route = [n for n in route if not self._holds(n, cell)] if route else []
+        self.node = route[0] if route else -1
+        self.switches += 1
+        return True
+
+    def _holds(self, node: int, cell: tuple[int, int]) -> bool:
+        cells = self.seg.node_cells(node)
+        return bool(((cells[:, 0] == cell[0]) & (cells[:, 1] == cell[1])).any())
+
+    def target(self, goal_pt: tuple[float, float]) -> tuple[float, float]:
+        return goal_pt if self.node < 0 else self.point(self.node)
+
+    def arrived(self, cell: tuple[int, int], p: tuple[float, float], tol: float) -> bool:
+        if self.node < 0:
+            return False
+        tx, ty = self.point(self.node)
+        return self._holds(self.node, cell) or math.hypot(p[0] - tx, p[1] - ty) <= tol
+
+
+@dataclass
+class APFPlanner:
+    """APF (``rs=False``) or APF-RS (``rs=True``) as a :class:`worldgen.planning.Planner`."""
+
+    rs: bool = False
+    config: APFParams = APFParams()
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return "apf-rs" if self.rs else "apf"
+
+    def plan(self, world: World, budget: Budget, seed: int) -> PlanResult:
+        t0 = time.perf_counter()
+        cfg = self.config
+        cw = continuous_world(world, cfg.radius)
+        cw.check_start_goal()
+        field_ = distance_field(world.occ, world.goal)
+        if not np.isfinite(field_[world.start]):
+            return checked_result(cw, self.name, start_point(world), time.perf_counter() - t0,
+                                  {"reason": "goal unreachable from start", "steps": 0}, self.params,
+                                  outcome=Outcome.FAILED)
+        h, w = world.shape
+        max_steps = cfg.max_steps or int(math.ceil(6 * (h + w) / cfg.step))
+        if budget.steps is not None:
+            max_steps = min(max_steps, int(budget.steps))
+        window = cfg.window or int(math.ceil((h + w) / cfg.step))
+        tol_cells = cfg.revisit_tol or cfg.step / 50
+        s = world.cell_size
+        mon = ProgressMonitor(field_, s, ProgressParams(window=window, min_gain=cfg.min_gain,
+                                                        revisit_tol=tol_cells * s, min_gap=4), step_cap=max_steps)
+        targets = _RSTargets(world, cfg) if self.rs else None
+        rects = merge_rectangles(world.occ).astype(float)
+        gr, gc = world.goal
+        goal_pt = (gc + 0.5, gr + 0.5)
+        x, y = world.start[1] + 0.5, world.start[0] + 0.5
+        if targets is not None and not targets.replan(world.start):
+            return checked_result(cw, self.name, start_point(world), time.perf_counter() - t0,
+                                  {"reason": "no border-part route to the goal", "steps": 0}, self.params,
+                                  outcome=Outcome.FAILED)
+        pts = [(x, y)]
+        verdict = mon.update(x * s, y * s, targets.node if targets else 0)
+        blocked = 0
+        outcome = Outcome.TRAPPED
+        reason = ""
+        while verdict is None:
+            if budget.time_s is not None and time.perf_counter() - t0 > budget.time_s:
+                reason = "time budget exhausted"
+                outcome = Outcome.FAILED
+                break
+            if math.hypot(x - goal_pt[0], y - goal_pt[1]) <= cfg.goal_tol and \
+                    cw.segment_free(x * s, y * s, goal_pt[0] * s, goal_pt[1] * s):
+                pts.append(goal_pt)
+                outcome = Outcome.REACHED
+                break
+            cell = (int(math.floor(y)), int(math.floor(x)))
+            if targets is not None and targets.arrived(cell, (x, y), cfg.arrive_tol):
+                targets.replan(cell)
+            tx, ty = targets.target(goal_pt) if targets else goal_pt
+            fx, fy = self._force(rects, (h, w), x, y, tx, ty)
+            norm = math.hypot(fx, fy)
+            nx, ny = x, y
+            if norm > 1e-12:
+                ln = cfg.step
+                for _ in range(4):
+                    cx, cy = x + fx / norm * ln, y + fy / norm * ln
+                    if cw.segment_free(x * s, y * s, cx * s, cy * s):
+                        nx, ny = cx, cy
+                        break
+                    ln /= 2
+                else:
+                    blocked += 1
+            x, y = nx, ny
+            pts.append((x, y))
+            verdict = mon.update(x * s, y * s, targets.node if targets else 0)
+        traj = np.asarray(pts, dtype=float) * s
+        stats: dict[str, Any] = {"steps": len(pts) - 1, "blocked_steps": blocked, "max_steps": max_steps,
+                                 "window": window}
+        if targets is not None:
+            stats.update(target_switches=targets.switches, region=targets.region, parts=targets.parts)
+        if outcome is Outcome.TRAPPED and verdict is not None:
+            stats["trap"] = verdict.reason
+            stats["reason"] = verdict.detail
+        elif reason:
+            stats["reason"] = reason
+        return checked_result(cw, self.name, traj, time.perf_counter() - t0, stats, self.params, outcome=outcome)
+
+    def _force(self, rects: np.ndarray, hw: tuple[int, int], x: float, y: float,
+               tx: float, ty: float) -> tuple[float, float]:
+        """Total APF force at (x, y) in cell units toward target (tx, ty).
+
+        Repulsion is summed over the obstacle rectangles and the four sides of the map frame
+        (each one obstacle), from the nearest point of each.
+        """
+        cfg = self.config
+        dx, dy = tx - x, ty - y
+        d = math.hypot(dx, dy)
+        fx, fy = (cfg.k_att * dx / d, cfg.k_att * dy / d) if d > 1e-12 else (0.0, 0.0)
+        if cfg.k_rep <= 0:
+            return fx, fy
+        h, w = hw
+        qx = np.concatenate([np.clip(x, rects[:, 1], rects[:, 3]), [0.0, w, x, x]])
+        qy = np.concatenate([np.clip(y, rects[:, 0], rects[:, 2]), [y, y, 0.0, h]])
+        vx, vy = x - qx, y - qy
+        dist = np.hypot(vx, vy)
+        rho = np.maximum(dist - cfg.radius, 1e-3)
+        near = (rho < cfg.rho0) & (dist > 1e-12)
+        if near.any():
+            rn, dn = rho[near], dist[near]
+            mag = cfg.k_rep * (1.0 / rn - 1.0 / cfg.rho0) / (rn * rn) / dn
+            fx += float((mag * vx[near]).sum())
+            fy += float((mag * vy[near]).sum())
+        return fx, fy
