@@ -65,10 +65,7 @@ def planned_runs(store: Store, name: str) -> tuple[Any, list[Planned]]:
     skipped = {n.split(":", 1)[0] for n in rec["notes"]}
     exp.entries = [e for e in exp.entries if e.label not in skipped]
     exp.skipped = list(rec["notes"])
-    # the world content each world spec had in this experiment's latest run (SQLite takes the bare
-    # column from the row holding the MAX)
-    hashes = {w: h for w, h, _ in store.conn.execute(
-        "SELECT world, world_hash, MAX(finished_at) FROM runs WHERE experiment = ? GROUP BY world", (name,))}
+    hashes = dict(rec["world_hashes"])  # the world content each spec had when the experiment last ran
     out = []
     for e in exp.entries:
         for w in e.worlds:

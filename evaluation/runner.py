@@ -85,7 +85,7 @@ def run_experiment(exp: Experiment, store: Store, *, jobs: int | None = None, sh
         raise ParameterError(f"--jobs must be at least 1, got {jobs}")
     t0 = time.perf_counter()
     env = environment()
-    store.put_experiment(exp.name, exp.config_hash, exp.source, exp.path, exp.skipped)
+    store.put_experiment(exp.name, exp.config_hash, exp.source, exp.path, exp.skipped, exp.world_hashes)
     work, skipped = pending_work(exp, store)
     summary = RunSummary(exp.name, exp.n_runs(), skipped, cells=len(work), notices=list(exp.skipped))
     cfg_hashes = {c.run_key(s): c.entry.config_hash() for c, seeds in work for s in seeds}

@@ -7,7 +7,8 @@ Schema (version :data:`SCHEMA_VERSION`)::
                 config_hash TEXT, source TEXT,        -- hash and text of its TOML
                 origin TEXT,                          -- preset name or file path
                 first_run REAL, last_run REAL,        -- unix times
-                notes TEXT)                           -- JSON list: optional entries skipped, and why
+                notes TEXT,                           -- JSON list: optional entries skipped, and why
+                world_hashes TEXT)                    -- JSON {world spec: content hash} at the last run
     runs(run_key TEXT PRIMARY KEY,                    -- hash(world spec + content, config, seed)
          experiment TEXT,                             -- the experiment that (last) produced it
          cell_key TEXT,                               -- hash(world, config): groups the seeds of a cell
@@ -77,7 +78,7 @@ _INT = {"seed", "train_episodes", "env_steps", "episodes_to_converge"}
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
 CREATE TABLE IF NOT EXISTS experiments (name TEXT PRIMARY KEY, config_hash TEXT, source TEXT, origin TEXT,
-                                        first_run REAL, last_run REAL, notes TEXT);
+                                        first_run REAL, last_run REAL, notes TEXT, world_hashes TEXT);
 CREATE TABLE IF NOT EXISTS runs ({", ".join(
     c + (" TEXT PRIMARY KEY" if c == "run_key" else " REAL" if c in _REAL else " INTEGER" if c in _INT
          else " BLOB" if c == "trajectory" else " TEXT") for c in _RUN_COLUMNS)});
@@ -195,15 +196,16 @@ class Store:
     # -- writing ------------------------------------------------------------------------------
 
     def put_experiment(self, name: str, config_hash: str, source: str, origin: str | None,
-                       notes: list[str] | None = None) -> None:
+                       notes: list[str] | None = None, world_hashes: dict[str, str] | None = None) -> None:
         """Record (or update) an experiment's config before its runs are written."""
         now = time.time()
         with self.conn:
             self.conn.execute(
-                "INSERT INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET "
+                "INSERT INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET "
                 "config_hash=excluded.config_hash, source=excluded.source, origin=excluded.origin, "
-                "last_run=excluded.last_run, notes=excluded.notes",
-                (name, config_hash, source, origin, now, now, json.dumps(list(notes or []))))
+                "last_run=excluded.last_run, notes=excluded.notes, world_hashes=excluded.world_hashes",
+                (name, config_hash, source, origin, now, now, json.dumps(list(notes or [])),
+                 json.dumps(dict(world_hashes or {}), sort_keys=True)))
 
     def put_runs(self, records: Iterable[Any], experiment: str, config_hashes: dict[str, str] | None = None,
                  env: dict[str, Any] | None = None) -> int:
@@ -254,12 +256,13 @@ class Store:
         return out
 
     def experiments(self) -> list[dict[str, Any]]:
-        cur = self.conn.execute("SELECT name, config_hash, source, origin, first_run, last_run, notes "
-                                "FROM experiments ORDER BY last_run DESC")
+        cur = self.conn.execute("SELECT name, config_hash, source, origin, first_run, last_run, notes, "
+                                "world_hashes FROM experiments ORDER BY last_run DESC")
         cols = [d[0] for d in cur.description]
         out = [dict(zip(cols, row)) for row in cur]
         for e in out:
             e["notes"] = json.loads(e["notes"]) if e["notes"] else []
+            e["world_hashes"] = json.loads(e["world_hashes"]) if e["world_hashes"] else {}
         return out
 
     def experiment(self, name: str) -> dict[str, Any] | None:

@@ -1,0 +1,121 @@
+"""Harness re-check and metrics, and the generated report (tables, paper figures, PNGs, config, environment)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import eval_plugin
+from evaluation.experiment import parse_experiment, validate
+from evaluation.harness import WorldContext, first_collision, recheck, stall_index, world_context
+from evaluation.report import write_report
+from evaluation.runner import run_experiment
+from evaluation.store import Store
+from worldgen.planning import Outcome, PlanResult, cells_to_trajectory
+
+
+def _ctx(name: str) -> WorldContext:
+    return world_context(name)
+
+
+def test_recheck_overrides_false_claims() -> None:
+    ctx = _ctx("evaltest-wall")
+    w = ctx.world
+    straight = np.array([w.cell_to_xy(w.start), w.cell_to_xy(w.goal)])
+    assert first_collision(w, straight) == 0
+    res = PlanResult("x", Outcome.REACHED, straight, 9.0, 0.0)
+    assert recheck(ctx, res)[0] is Outcome.CRASHED
+    # around the wall through the bottom row: valid and reached
+    cells = [(r, 0) for r in range(10)] + [(9, c) for c in range(1, 10)] + [(r, 9) for r in range(8, -1, -1)]
+    traj = cells_to_trajectory(w, cells)
+    assert first_collision(w, traj) is None
+    assert recheck(ctx, PlanResult("x", Outcome.TRAPPED, traj, 0.0, 0.0, cells))[0] is Outcome.REACHED
+    # stops short: the planner's claim decides between trapped / failed / crashed
+    short = traj[:5]
+    assert recheck(ctx, PlanResult("x", Outcome.REACHED, short, 0.0, 0.0))[0] is Outcome.TRAPPED
+    assert recheck(ctx, PlanResult("x", Outcome.FAILED, short, 0.0, 0.0))[0] is Outcome.FAILED
+    assert recheck(ctx, PlanResult("x", Outcome.CRASHED, short, 0.0, 0.0))[0] is Outcome.CRASHED
+    assert recheck(ctx, PlanResult("x", Outcome.REACHED, np.empty((0, 2)), 0.0, 0.0))[0] is Outcome.FAILED
+    # a grid path that cuts a corner is a crash even though its centreline only touches the corner
+    occ_ctx = _ctx("evaltest-open")
+    assert recheck(occ_ctx, PlanResult("x", Outcome.REACHED, traj, 0.0, 0.0, [(0, 0), (2, 2)]))[0] is Outcome.CRASHED
+    # optimum: the A* length around the wall
+    assert ctx.optimum_m == ctx.field[w.start] * w.cell_size and np.isfinite(ctx.optimum_m)
+
+
+def test_stall_index_hand_checked() -> None:
+    ctx = _ctx("evaltest-open")
+    w = ctx.world
+    # 3 steps of progress, then 60 points oscillating between two cells: stall at the last gain
+    cells = [(0, 0), (1, 1), (2, 2), (3, 3)] + [(3, 2), (3, 3)] * 30
+    traj = cells_to_trajectory(w, cells)
+    assert stall_index(w, ctx.field, traj, window=50) == 3
+    assert stall_index(w, ctx.field, traj[:40], window=50) is None
+
+
+REPORT_EXP = """
+name = "rep"
+description = "report test"
+plugins = ["eval_plugin"]
+worlds = ["evaltest-open", "evaltest-wall"]
+[[planner]]
+name = "evaltest-walk"
+label = "walk"
+seeds = 4
+budget = { steps = 400 }
+[[planner]]
+name = "evaltest-line"
+label = "line"
+seeds = 1
+[[agent]]
+algo = "evaltest-toy"
+label = "toy traditional"
+paper = "DQN"
+agents = 8
+config = { reward = "traditional", episodes = 40 }
+[[agent]]
+algo = "evaltest-toy"
+label = "toy cumulative"
+paper = "DQN-RS"
+agents = 8
+config = { reward = "cumulative", episodes = 40 }
+[[planner]]
+name = "not-there-yet"
+optional = true
+"""
+
+
+def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
+    store = Store(tmp_path / "r.db")
+    run_experiment(validate(parse_experiment(REPORT_EXP, "rep.toml")), store, jobs=1, show_progress=False)
+    out = write_report(store, "rep", tmp_path / "reports" / "rep.md")
+    text = out.read_text()
+    for needle in ("# rep: report test", "## Reached rate", "## Trapped rate", "Beside the paper's Table 6",
+                   "16% [10, 24]", "## Path quality and time", "## Training", "## Training efficiency",
+                   "30.8%", "## Learning curves", "## Trajectories", "## Experiment config", "```toml",
+                   'name = "rep"', "## Environment", "cores", "not-there-yet: skipped"):
+        assert needle in text, needle
+    # the toy agents trapped exactly when seed % 4 == 3: 2 of 8 per world
+    assert "| toy cumulative | 25% [7, 59] (n=8) | 25% [7, 59] (n=8) |" in text
+    # cumulative converges in half the episodes of traditional for the same seeds
+    eff = next(line for line in text.splitlines() if line.startswith("| toy traditional | toy cumulative | evaltest-open"))
+    cols = [c.strip() for c in eff.strip("|").split("|")]
+    e_trad, e_cum, fewer = float(cols[3]), float(cols[4]), cols[5]
+    assert e_cum < e_trad and fewer.startswith(f"{100 * (1 - e_cum / e_trad):.1f}%")
+    figs = sorted(p.name for p in (tmp_path / "reports" / "rep_figures").iterdir())
+    assert "trapped_rates.png" in figs and "trajectories_evaltest-wall.png" in figs
+    assert "curve_return_evaltest-open.png" in figs and "curve_success_evaltest-open.png" in figs
+    for f in figs:
+        assert (tmp_path / "reports" / "rep_figures" / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"rep_figures/{f}" in text
+    assert eval_plugin is not None
+
+
+def test_report_counts_only_the_experiments_runs(tmp_path: Path) -> None:
+    store = Store(tmp_path / "r.db")
+    run_experiment(validate(parse_experiment(REPORT_EXP, "rep.toml")), store, jobs=1, show_progress=False)
+    smaller = REPORT_EXP.replace('name = "rep"', 'name = "small"').replace("seeds = 4", "seeds = 2")
+    summary = run_experiment(validate(parse_experiment(smaller, "small.toml")), store, jobs=1, show_progress=False)
+    assert summary.done_runs == 0  # every run is shared with the first experiment
+    text = write_report(store, "small", tmp_path / "small.md").read_text()
+    assert "| walk | evaltest-open | 2 |" in text
