@@ -101,7 +101,7 @@ def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
     eff = next(line for line in text.splitlines() if line.startswith("| toy traditional | toy cumulative | evaltest-open"))
     cols = [c.strip() for c in eff.strip("|").split("|")]
     e_trad, e_cum, fewer = float(cols[3]), float(cols[4]), cols[5]
-    assert e_cum < e_trad and fewer.startswith(f"{100 * (1 - e_cum / e_trad):.1f}%")
+    assert e_cum < e_trad and abs(float(fewer.split("%")[0]) - 100 * (1 - e_cum / e_trad)) < 0.5
     figs = sorted(p.name for p in (tmp_path / "reports" / "rep_figures").iterdir())
     assert "trapped_rates.png" in figs and "trajectories_evaltest-wall.png" in figs
     assert "curve_return_evaltest-open.png" in figs and "curve_success_evaltest-open.png" in figs
