@@ -133,7 +133,9 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
 
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
-    mv = _MotionValidator(si, seg)
+    # The validator gets its own SpaceInformation: the bindings keep its constructor argument
+    # alive, and handing it ``si`` (which owns the validator) makes a cycle nothing can free.
+    mv = _MotionValidator(ob.SpaceInformation(space), seg)
     si.setMotionValidator(mv)
 
     world = cw.world
@@ -188,13 +190,22 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
             p = ss.getSolutionPath()
             path = np.array([[s[0], s[1]] for s in p.getStates()], dtype=float)
             stats["length_after_simplify_m"] = float(p.length())
-    pd = ob.PlannerData(si)
-    ss.getPlannerData(pd)
-    stats.update(graph_vertices=int(pd.numVertices()), graph_edges=int(pd.numEdges()),
-                 validity_checks=int(counter[0]), motion_checks=int(mv.calls),
+    if key == "bitstar":
+        # BIT*'s PlannerData export leaks a SpaceInformation in these bindings; use its counters
+        stats.update(graph_vertices=None, graph_edges=None, iterations=int(planner.numIterations()),
+                     batches=int(planner.numBatches()))
+    else:
+        pd = ob.PlannerData(si)
+        ss.getPlannerData(pd)
+        stats.update(graph_vertices=int(pd.numVertices()), graph_edges=int(pd.numEdges()))
+        pd.clear()
+        del pd
+    stats.update(validity_checks=int(counter[0]), motion_checks=int(mv.calls),
                  invalid_motions=int(mv.invalid), solve_time_s=t_solve, seed=int(seed))
     stats["exact_fallbacks"] = int(cw.exact_fallbacks - fallbacks0)
     total = time.perf_counter() - t0
-    # drop the OMPL objects in a fixed order while the callbacks' owners are alive
-    del pd, ptc, conds, ss, planner, mv
+    # release the planner's internal structures (BIT* keeps references that otherwise outlive it)
+    ss.clear()
+    planner.clear()
+    del ptc, conds, ss, planner, mv
     return OmplRun(path=path, status=name, exact=exact, time_s=total, stats=stats)
