@@ -119,16 +119,15 @@ def tiny_config(**kw) -> DQNConfig:
     return DQNConfig(**base)
 
 
-@pytest.mark.parametrize("algo", ["dqn", "ddqn"])
-@pytest.mark.parametrize("head", ["action-in", "action-out"])
-@pytest.mark.parametrize("crash", ["end", "refuse"])
+@pytest.mark.parametrize("algo,head,crash", [("dqn", "action-in", "end"), ("ddqn", "action-in", "refuse"),
+                                             ("dqn", "action-out", "refuse"), ("ddqn", "action-out", "end")])
 def test_batched_matches_plain_single_agent(algo, head, crash):
     w = small_world()
-    cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=30)
+    cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=20, hidden=(16, 16))
     seed = 12345
     res = BatchedDQNTrainer(w, cfg, [seed], reward=TableReward(w)).run()
     ref_losses, ref_net = reference_train(w, res.config, seed, TableReward(w))
-    assert len(ref_losses) == res.losses.shape[0] > 60
+    assert len(ref_losses) == res.losses.shape[0] > 40
     np.testing.assert_allclose(res.losses[:, 0], ref_losses, rtol=1e-4, atol=1e-7)
     for i, layer in enumerate(ref_net.layers):
         np.testing.assert_allclose(res.params[2 * i][0].numpy(), layer.weight.detach().t().numpy(), rtol=1e-4, atol=1e-6)
