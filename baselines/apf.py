@@ -161,6 +161,7 @@ class APFPlanner:
         cw = continuous_world(world, cfg.radius)
         cw.check_start_goal()
         field_ = distance_field(world.occ, world.goal)
+        setup_s = time.perf_counter() - t0
         if not np.isfinite(field_[world.start]):
             return checked_result(cw, self.name, start_point(world), time.perf_counter() - t0,
                                   {"reason": "goal unreachable from start", "steps": 0}, self.params,
@@ -220,7 +221,7 @@ class APFPlanner:
             verdict = mon.update(x * s, y * s, targets.node if targets else 0)
         traj = np.asarray(pts, dtype=float) * s
         stats: dict[str, Any] = {"steps": len(pts) - 1, "blocked_steps": blocked, "max_steps": max_steps,
-                                 "window": window}
+                                 "window": window, "setup_time_s": setup_s}
         if targets is not None:
             stats.update(target_switches=targets.switches, region=targets.region, parts=targets.parts)
         if outcome is Outcome.TRAPPED and verdict is not None:

@@ -71,6 +71,7 @@ class OmplPlanner:
         t0 = time.perf_counter()
         cw = continuous_world(world, self.radius)
         cw.check_start_goal()
+        setup_s = time.perf_counter() - t0
         if cw.radius > 0 and not is_reachable(world):
             return checked_result(cw, self.name, start_point(world), time.perf_counter() - t0,
                                   {"reason": "goal unreachable from start", "ompl_status": "not_run"},
@@ -83,6 +84,7 @@ class OmplPlanner:
                                  settings=settings, simplify=self.simplify, checker=self.checker)
         elapsed = time.perf_counter() - t0
         stats = dict(run.stats)
+        stats["setup_time_s"] = setup_s
         if not run.exact:
             stats.setdefault("reason", f"no exact solution within the budget (OMPL: {run.status})")
             return checked_result(cw, self.name, run.path, elapsed, stats, self.params, outcome=Outcome.FAILED)
