@@ -156,4 +156,5 @@ def train_sb3_agents(world: World, config: DQNConfig, seeds: Sequence[int], rewa
         np.stack([r.crashed for r in runs]), np.stack([r.steps for r in runs]), np.stack([r.epsilon for r in runs]),
         np.zeros((0, len(runs)), np.float32), episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold),
         evaluate_greedy(world, params, cfg.head, cfg.step_cap), sum(r.agent_steps for r in runs), 0, wall,
-        None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc)), extra={"implementation": "stable-baselines3", "jobs": jobs})
+        None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc)), extra={"implementation": "stable-baselines3", "jobs": jobs,
+                                         "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]})
