@@ -27,12 +27,18 @@ APF-RS is the same planner with the attractive target taken from region segmenta
 cell to the goal (the part's free cell nearest its centroid), switching to the next part on
 arrival (the UAV's cell is in the part, or within ``arrive_tol`` cells of its target point), and
 to the goal once the route is empty (the UAV shares a component of a region with the goal). The
-route is recomputed from the UAV's cell at each switch. Steering uses only the segmentation's
-connectivity; the geodesic field is used only by the shared trap test, identically for both.
+route is recomputed from the UAV's cell at each switch. A border part can sit straight behind an
+obstacle inside a region (the pull then pins the UAV against it), so with ``refine`` (default on)
+a UAV that gains no ``0.25`` cell toward its target over ``stuck`` cells of travel follows the
+finest segmentation's route (N=3, λ=1: border parts every two cells) until it holds or has passed
+that coarse part, then resumes the coarse route. Steering uses only the segmentations'
+connectivity (routes on border graphs); the geodesic field is used only by the shared trap test,
+identically for both planners. The revisit test's state includes the current target and level.
 
 Defaults (cells): step 0.2, k_att 1, k_rep 0.02, rho0 0.5, goal_tol 0.5, arrive_tol 0.5, window =
 (H + W) / step steps, min_gain 0.5, revisit_tol step / 50, max_steps = 6 (H + W) / step; APF-RS's
-region size N and parts λ from the world's ``metadata["segmentation"]`` (else 6 and 2), or given.
+region size N and parts λ from the world's ``metadata["segmentation"]`` (else 6 and 2), or given;
+refine on, stuck 3 cells.
 k_rep and rho0 are chosen so that a one-cell corridor, the narrowest passage of a grid world, is
 passable for the default disc: on a corridor's centre line (disc edge 0.25 cell from each wall)
 each wall pushes 0.64, less than the unit pull, and the two cancel; one wall's push exceeds the
@@ -77,9 +83,11 @@ class APFParams:
     max_steps: int = 0
     region: int = 0
     parts: int = 0
+    refine: bool = True
+    stuck: float = 3.0
 
     def __post_init__(self) -> None:
-        for k in ("step", "k_att", "rho0", "goal_tol", "arrive_tol"):
+        for k in ("step", "k_att", "rho0", "goal_tol", "arrive_tol", "stuck"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"APF {k}={v}: must be a positive number")
@@ -93,54 +101,106 @@ class APFParams:
 
 
 class _RSTargets:
-    """Attractive targets from region segmentation: next border part on the route, then the goal."""
+    """Attractive targets from region segmentation: next border part on the route, then the goal.
+
+    Two levels: the world's segmentation (coarse) and, when ``refine`` is on and the UAV makes no
+    headway toward a coarse target for ``stuck_steps`` steps, the finest segmentation (N=3,
+    λ=1) until the UAV holds or has passed that coarse part (the coarse route from its cell no
+    longer starts there). Both levels are routes on border graphs: connectivity only.
+    """
+
+    FINE = (3, 1)
 
     def __init__(self, world: World, params: APFParams) -> None:
         from worldgen.segmentation import SegmentationParams, segment
 
         self.world = world
-        sp = SegmentationParams.from_metadata(world.metadata, params.region or None, params.parts or None)
-        self.seg = segment(world.occ, sp, world.goal)
-        self.region, self.parts = sp.region, sp.parts
         self.goal = world.goal
+        sp = SegmentationParams.from_metadata(world.metadata, params.region or None, params.parts or None)
+        self.region, self.parts = sp.region, sp.parts
+        self._segment, self._params = segment, SegmentationParams
+        self.segs = [segment(world.occ, sp, world.goal)]
+        self.refine = bool(params.refine) and (sp.region, sp.parts) != self.FINE
+        self.level = 0
         self.node: int = -1          # -1: the goal itself
-        self._points: dict[int, tuple[float, float]] = {}
+        self.coarse_node = -1
+        self._points: dict[tuple[int, int], tuple[float, float]] = {}
         self.switches = 0
+        self.refinements = 0
+        self._best = math.inf
+        self._since = 0
 
-    def point(self, node: int) -> tuple[float, float]:
+    @property
+    def key(self) -> int:
+        """The non-positional part of the steering state (for the revisit test)."""
+        return self.level * (1 << 32) + self.node + 1
+
+    def _seg(self, level: int):  # type: ignore[no-untyped-def]
+        if level >= len(self.segs):
+            self.segs.append(self._segment(self.world.occ, self._params(*self.FINE), self.goal))
+        return self.segs[level]
+
+    def point(self, level: int, node: int) -> tuple[float, float]:
         """Target point (cells) of a border part: its free cell nearest the part's centroid."""
-        pt = self._points.get(node)
+        pt = self._points.get((level, node))
         if pt is None:
-            cells = self.seg.node_cells(node)
+            cells = self._seg(level).node_cells(node)
             cells = cells[~self.world.occ[cells[:, 0], cells[:, 1]]]
             cen = cells.mean(axis=0)
             r, c = cells[int(np.argmin(((cells - cen) ** 2).sum(axis=1)))]
             pt = (c + 0.5, r + 0.5)
-            self._points[node] = pt
+            self._points[(level, node)] = pt
         return pt
+
+    def _holds(self, level: int, node: int, cell: tuple[int, int]) -> bool:
+        cells = self._seg(level).node_cells(node)
+        return bool(((cells[:, 0] == cell[0]) & (cells[:, 1] == cell[1])).any())
+
+    def _first(self, level: int, cell: tuple[int, int]) -> int | None:
+        """First node of the level's route from ``cell`` not holding it (-1: the goal; None: no route)."""
+        route = self._seg(level).route(cell, self.goal)
+        if route is None:
+            return None
+        route = [n for n in route if not self._holds(level, n, cell)]
+        return route[0] if route else -1
 
     def replan(self, cell: tuple[int, int]) -> bool:
         """Pick the next target from the UAV's cell; False when no route exists."""
-        route = self.seg.route(cell, self.goal)
-        if route is None:
+        nxt = self._first(self.level, cell)
+        if nxt is None:
             return False
-        route = [n for n in route if not self._holds(n, cell)] if route else []
-        self.node = route[0] if route else -1
+        self.node = nxt
         self.switches += 1
+        self._best, self._since = math.inf, 0
         return True
 
-    def _holds(self, node: int, cell: tuple[int, int]) -> bool:
-        cells = self.seg.node_cells(node)
-        return bool(((cells[:, 0] == cell[0]) & (cells[:, 1] == cell[1])).any())
-
     def target(self, goal_pt: tuple[float, float]) -> tuple[float, float]:
-        return goal_pt if self.node < 0 else self.point(self.node)
+        return goal_pt if self.node < 0 else self.point(self.level, self.node)
 
-    def arrived(self, cell: tuple[int, int], p: tuple[float, float], tol: float) -> bool:
+    def step(self, cell: tuple[int, int], p: tuple[float, float], tol: float, stuck_steps: int) -> None:
+        """Update the target after a move: switch on arrival, refine when stuck, resume when past."""
         if self.node < 0:
-            return False
-        tx, ty = self.point(self.node)
-        return self._holds(self.node, cell) or math.hypot(p[0] - tx, p[1] - ty) <= tol
+            return
+        tx, ty = self.point(self.level, self.node)
+        d = math.hypot(p[0] - tx, p[1] - ty)
+        if self._holds(self.level, self.node, cell) or d <= tol:
+            if self.level == 1:
+                first = self._first(0, cell)
+                if first is None or first != self.coarse_node or self._holds(0, self.coarse_node, cell):
+                    self.level = 0
+            self.replan(cell)
+            return
+        if d < self._best - 0.25:
+            self._best, self._since = d, 0
+        else:
+            self._since += 1
+        if self.level == 0 and self.refine and self._since >= stuck_steps:
+            self.level = 1
+            self.coarse_node = self.node
+            self.refinements += 1
+            if not self.replan(cell):
+                self.level = 0
+                self.replan(cell)
 
 
 @dataclass
@@ -176,6 +236,7 @@ class APFPlanner:
         mon = ProgressMonitor(field_, s, ProgressParams(window=window, min_gain=cfg.min_gain,
                                                         revisit_tol=tol_cells * s, min_gap=4), step_cap=max_steps)
         targets = _RSTargets(world, cfg) if self.rs else None
+        stuck_steps = int(math.ceil(cfg.stuck / cfg.step))
         rects = merge_rectangles(world.occ).astype(float)
         gr, gc = world.goal
         goal_pt = (gc + 0.5, gr + 0.5)
@@ -185,7 +246,7 @@ class APFPlanner:
                                   {"reason": "no border-part route to the goal", "steps": 0}, self.params,
                                   outcome=Outcome.FAILED)
         pts = [(x, y)]
-        verdict = mon.update(x * s, y * s, targets.node if targets else 0)
+        verdict = mon.update(x * s, y * s, targets.key if targets else 0)
         blocked = 0
         outcome = Outcome.TRAPPED
         reason = ""
@@ -200,8 +261,8 @@ class APFPlanner:
                 outcome = Outcome.REACHED
                 break
             cell = (int(math.floor(y)), int(math.floor(x)))
-            if targets is not None and targets.arrived(cell, (x, y), cfg.arrive_tol):
-                targets.replan(cell)
+            if targets is not None:
+                targets.step(cell, (x, y), cfg.arrive_tol, stuck_steps)
             tx, ty = targets.target(goal_pt) if targets else goal_pt
             fx, fy = self._force(rects, (h, w), x, y, tx, ty)
             norm = math.hypot(fx, fy)
@@ -218,12 +279,13 @@ class APFPlanner:
                     blocked += 1
             x, y = nx, ny
             pts.append((x, y))
-            verdict = mon.update(x * s, y * s, targets.node if targets else 0)
+            verdict = mon.update(x * s, y * s, targets.key if targets else 0)
         traj = np.asarray(pts, dtype=float) * s
         stats: dict[str, Any] = {"steps": len(pts) - 1, "blocked_steps": blocked, "max_steps": max_steps,
                                  "window": window, "setup_time_s": setup_s}
         if targets is not None:
-            stats.update(target_switches=targets.switches, region=targets.region, parts=targets.parts)
+            stats.update(target_switches=targets.switches, refinements=targets.refinements,
+                         region=targets.region, parts=targets.parts)
         if outcome is Outcome.TRAPPED and verdict is not None:
             stats["trap"] = verdict.reason
             stats["reason"] = verdict.detail

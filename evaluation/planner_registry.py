@@ -174,6 +174,10 @@ def _apf_params(rs: bool) -> tuple[ParamSpec, ...]:
                   1e-3, 1e3),
         ParamSpec("region", "int", 0, "segmentation region size N (0 = the world's, else 6)", 0, 10**6),
         ParamSpec("parts", "int", 0, "segmentation parts per side λ (0 = the world's, else 2)", 0, 10**6),
+        ParamSpec("refine", "bool", True, "when stuck short of a border part, follow the finest segmentation "
+                  "(N=3, λ=1) until that part is reached or passed"),
+        ParamSpec("stuck", "float", 3.0, "travel (cells) without headway toward a target that counts as stuck",
+                  1e-3, 1e6),
     )
 
 
