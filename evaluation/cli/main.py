@@ -16,7 +16,7 @@ from worldgen.errors import TrapbenchError
 from .console import err_console
 
 #: Command modules, in the order their commands appear in ``--help``.
-COMMAND_MODULES = ("worlds", "plan", "scen", "run", "report", "train")
+COMMAND_MODULES = ("worlds", "plan", "scen", "train", "run", "report")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -32,13 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"evaluation.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"evaluation.cli.{name}":
-                continue
-            raise
-        mod.register(sub)
+        importlib.import_module(f"evaluation.cli.{name}").register(sub)
     return parser
 
 

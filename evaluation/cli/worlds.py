@@ -16,10 +16,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     wsub = p.add_subparsers(dest="worlds_command", metavar="SUBCOMMAND", parser_class=type(p))
     wsub.required = True
     for name in WORLD_SUBCOMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"evaluation.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"evaluation.cli.{name}":
-                continue
-            raise
-        mod.register(wsub)
+        importlib.import_module(f"evaluation.cli.{name}").register(wsub)
