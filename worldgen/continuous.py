@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 import shapely
 from numba import njit
-from shapely.geometry import LineString, Polygon, box
+from shapely.geometry import Polygon, box
 
 from .errors import ParameterError, WorldError
 from .world import World
