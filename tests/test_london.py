@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-from shapely.geometry import Polygon, box
+from shapely.geometry import Point, Polygon, box
 
 from worldgen.errors import FileFormatError, ParameterError
 from worldgen.footprints import WGS84_A, WGS84_E2, LocalProjection, load_geojson, parse_height, parse_levels
@@ -128,7 +128,7 @@ def _block(path: Path, **kw) -> london.Block:
 
 
 def test_synthetic_cut_and_raster_cell_by_cell(synth_file: Path) -> None:
-    b = _block(synth_file)
+    b = _block(synth_file, conservative=False)
     w = b.world
     occ = w.occ
     # Centre rule, by hand.
@@ -251,7 +251,8 @@ def test_london_world_reachable_with_corner_endpoints(real_block: london.Block) 
     assert np.array_equal(w.occ, real_block.world.occ)
     h, wd = w.shape
     assert is_reachable(w)
-    assert w.start[0] < h / 10 and w.start[1] < wd / 10
+    # the conservative raster closes the streets nearest the corner: start (16, 0) of 140 x 122
+    assert w.start[0] < h / 6 and w.start[1] < wd / 6
     assert w.goal[0] > 0.9 * h and w.goal[1] > 0.9 * wd
     # Plain reference: nearest cells to the corners among the largest region's well-clear cells.
     labels, _ = components(w.occ)
@@ -287,7 +288,7 @@ def test_mesh_cut_equals_footprint_filter_real_data() -> None:
         if m is not None:
             assert m.symmetric_difference(f).area < 1e-6 * f.area
     frame = [b.enu_to_frame(f) for f in foot if f is not None]
-    occ = scene3d.rasterise(frame, b.world.shape, b.world.cell_size)
+    occ = scene3d.rasterise(frame, b.world.shape, b.world.cell_size, conservative=True)
     assert (occ != b.world.occ).sum() <= 2  # the world's polygons are snapped to 1 mm
 
 
@@ -297,7 +298,7 @@ def test_obstacle_polygons_and_fcl(real_block: london.Block) -> None:
     w = real_block.world
     polys = london.london_obstacle_polygons(w)
     assert len(polys) == len(real_block.cut) and all(isinstance(p, Polygon) for p in polys)
-    assert np.array_equal(scene3d.rasterise(polys, w.shape, w.cell_size), w.occ)
+    assert np.array_equal(scene3d.rasterise(polys, w.shape, w.cell_size, conservative=True), w.occ)
     objs = london.london_fcl_objects(w)
     mgr = scene3d.fcl_manager(objs)
     req = fcl.CollisionRequest()
@@ -311,8 +312,11 @@ def test_obstacle_polygons_and_fcl(real_block: london.Block) -> None:
 
     rng = np.random.default_rng(0)
     cells = [tuple(int(v) for v in c) for c in rng.integers(0, w.shape, size=(60, 2))]
+    union = shapely.union_all(polys)
     for cell in cells:
-        assert hits(cell) == bool(w.occ[cell])
+        x, y = w.cell_to_xy(cell)
+        assert hits(cell) == union.intersects(Point(x, y).buffer(0.1, quad_segs=32))
+        assert not hits(cell) or bool(w.occ[cell])  # the conservative raster covers every building
 
 
 def test_continuous_world_reads_the_polygons(real_block: london.Block) -> None:

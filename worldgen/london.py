@@ -88,7 +88,7 @@ class BlockParams:
     fill: str = "fixed"
     fill_height: float = DEFAULT_FILL_HEIGHT
     seed: int = 0
-    conservative: bool = False
+    conservative: bool = True
     start: Cell | None = None
     goal: Cell | None = None
     name: str = "london"
@@ -550,7 +550,7 @@ def params_from_spec(kind: str, pos: list[str], kw: dict[str, str]) -> BlockPara
         fill_height=(parse_float("height", kw["height"], min_value=0.0, open_min=True) if "height" in kw
                      else DEFAULT_FILL_HEIGHT),
         seed=parse_int("seed", kw["seed"], min_value=0) if "seed" in kw else 0,
-        conservative=_parse_bool("conservative", kw["conservative"]) if "conservative" in kw else False,
+        conservative=_parse_bool("conservative", kw["conservative"]) if "conservative" in kw else True,
         start=parse_cell("start", kw["start"]) if "start" in kw else None,
         goal=parse_cell("goal", kw["goal"]) if "goal" in kw else None,
         name=name,
