@@ -78,6 +78,14 @@ class BatchedGridEnv:
         self.episodes[:] = 0
         return self.state.copy()
 
+    def select(self, keep: np.ndarray) -> None:
+        """Keep only the agents where ``keep`` is True (their positions and counters, in order)."""
+        self.state = self.state[keep]
+        self.t = self.t[keep]
+        self.ret = self.ret[keep]
+        self.episodes = self.episodes[keep]
+        self.agents = int(self.state.shape[0])
+
     def step(self, actions: np.ndarray) -> BatchStep:
         """Apply one action per agent; agents whose episode ended are reset to the start."""
         prev = self.state

@@ -3,7 +3,7 @@
 The agent sits on a free cell of a :class:`~worldgen.world.World` and picks one of the 8 moves of
 :data:`worldgen.grid.MOVES` (paper order). A move that leaves the map, lands on an obstacle or
 cuts a corner (the grid's move rule) is a crash. The observation is the normalised position
-``[x, y] = [(col + 0.5) / W, (row + 0.5) / H]`` (in (0, 1)), the paper's DQN input.
+``[x, y] = [2 (col + 0.5) / W - 1, 2 (row + 0.5) / H - 1]`` (in (-1, 1)), the paper's DQN input.
 
 Rewards come from :mod:`learned.rewards` (``build_grid_reward(world, RewardConfig)``, traditional
 or cumulative, literal or potential reading, region segmentation none/hard/soft). Any object with
@@ -100,10 +100,15 @@ class GridDynamics:
 
 
 def position_table(shape: tuple[int, int]) -> np.ndarray:
-    """(H·W, 2) float32 table of normalised positions ``[x, y]`` indexed by flat cell."""
+    """(H·W, 2) float32 table of normalised positions ``[x, y]`` in (−1, 1), indexed by flat cell.
+
+    Centred (``2 (col + 0.5) / W − 1``) rather than in (0, 1): with ReLU layers initialised
+    around the origin, centred inputs make neighbouring cells far easier to tell apart, and
+    the Q fit to the value-iteration optimum on exhaustive data converges instead of drifting
+    (docs/dqn.md, "Why it did not learn")."""
     h, w = shape
     rows, cols = np.divmod(np.arange(h * w), w)
-    return np.column_stack([(cols + 0.5) / w, (rows + 0.5) / h]).astype(np.float32)
+    return np.column_stack([2.0 * (cols + 0.5) / w - 1.0, 2.0 * (rows + 0.5) / h - 1.0]).astype(np.float32)
 
 
 def make_grid_reward(world: World, config: Any) -> Any:
@@ -148,7 +153,7 @@ class GridNavEnv(gym.Env):
         self.step_cap = default_step_cap(world) if step_cap is None else int(step_cap)
         self.crash_mode: CrashMode = crash
         self._pos = position_table(world.shape)
-        self.observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Discrete(8)
         self._flat = self.dynamics.start_flat
         self._t = 0

@@ -52,7 +52,7 @@ def test_registered_with_gymnasium():
     env = gym.make(ENV_ID, world=w, reward=TableReward(w))
     obs, info = env.reset(seed=0)
     assert info["cell"] == (2, 0)
-    np.testing.assert_allclose(obs, [0.5 / 6, 2.5 / 5])
+    np.testing.assert_allclose(obs, [2 * 0.5 / 6 - 1, 2 * 2.5 / 5 - 1])  # centred: (2 (col + 0.5) / W - 1, ...)
 
 
 def test_move_rule_hand_checked():

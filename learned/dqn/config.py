@@ -39,6 +39,8 @@ class DQNConfig:
     eps_step: float = 0.01               # decrease per finished episode
     eps_min: float = 0.1
     target_update: int = 100             # gradient updates between hard target copies
+    loss: Literal["squared", "huber"] = "squared"   # TD loss: eq. (4)'s squared error or Huber (SB3's)
+    max_grad_norm: float | None = None   # per-agent gradient norm clip; None: no clipping
     learning_starts: int | None = None   # stored transitions before learning; None: batch size
     episodes: int = 300
     step_cap: int | None = None          # None: learned.gridenv.default_step_cap
@@ -70,6 +72,10 @@ class DQNConfig:
         if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
             raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
                                  f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
+        if self.loss not in ("squared", "huber"):
+            raise ParameterError(f"loss must be 'squared' or 'huber', got {self.loss!r}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ParameterError(f"max_grad_norm must be positive or None, got {self.max_grad_norm!r}")
         if self.crash not in ("end", "refuse"):
             raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
         if int(self.converge_window) < 1 or not 0.0 < self.converge_threshold <= 1.0:

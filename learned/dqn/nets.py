@@ -57,6 +57,55 @@ def mlp(params: Params, x: torch.Tensor) -> torch.Tensor:
 _DXDY = torch.from_numpy(MOVE_DXDY)
 
 
+def head_input(head: str, pos: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Network input for Q(s, a) of the taken actions: pos (M, K, 2) (action-out) or
+    [pos, dx, dy] (M, K, 4) (action-in)."""
+    return pos if head == "action-out" else torch.cat([pos, _DXDY[actions]], dim=-1)
+
+
+def td_grads(params: Params, head: str, x: torch.Tensor, actions: torch.Tensor, y: torch.Tensor,
+             loss: str = "squared") -> tuple[torch.Tensor, Params]:
+    """Per-agent mean TD loss and its exact gradient, by a hand-written backward pass.
+
+    x is :func:`head_input`, actions (M, B) int64, y (M, B) the TD targets. Returns the (M,)
+    losses (squared error, eq. 4, or Huber with δ = 1) and the gradient of their sum with
+    respect to every stacked parameter. Same numbers as autograd on :func:`q_taken` (the
+    equivalence test checks it against a plain nn.Module); written out because it skips
+    autograd's graph bookkeeping (a third of the update time at M = 100).
+    """
+    n = len(params) // 2
+    acts = [x]
+    h = x
+    for i in range(n):
+        h = torch.baddbmm(params[2 * i + 1], h, params[2 * i])
+        if i < n - 1:
+            h = h.relu_()
+            acts.append(h)
+    b = y.shape[1]
+    q = h.gather(2, actions[:, :, None])[:, :, 0] if head == "action-out" else h[:, :, 0]
+    td = q - y
+    if loss == "huber":
+        a = td.abs()
+        per_agent = torch.where(a < 1.0, 0.5 * td * td, a - 0.5).mean(1)
+        dq = td.clamp(-1.0, 1.0) / b
+    else:
+        per_agent = (td * td).mean(1)
+        dq = td * (2.0 / b)
+    grads: Params = [torch.empty(0)] * len(params)
+    if head == "action-out":
+        g = torch.zeros_like(h).scatter_(2, actions[:, :, None], dq[:, :, None])
+    else:
+        g = dq[:, :, None]
+    for i in range(n - 1, -1, -1):
+        grads[2 * i] = torch.bmm(acts[i].transpose(1, 2), g)
+        grads[2 * i + 1] = g.sum(1, keepdim=True)
+        if i == 0:
+            break
+        # ReLU backward on the layer's output (autograd's own kernel).
+        g = torch.ops.aten.threshold_backward(torch.bmm(g, params[2 * i].transpose(1, 2)), acts[i], 0.0)
+    return per_agent, grads
+
+
 def q_all(params: Params, head: str, pos: torch.Tensor) -> torch.Tensor:
     """Q values of the 8 actions at positions pos (M, K, 2) -> (M, K, 8)."""
     if head == "action-out":

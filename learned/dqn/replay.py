@@ -57,6 +57,12 @@ class StackedReplay:
         self.pos = (j + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def select(self, keep: np.ndarray) -> None:
+        """Keep only the rows (agents) where ``keep`` is True, in order (agents that left the batch)."""
+        for name in ("s", "a", "r", "s2", "term"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
+        self.agents = int(self.s.shape[0])
+
     def gather(self, idx: np.ndarray) -> tuple[np.ndarray, ...]:
         """Transitions at per-agent indices idx (M, B): (s, a, r, s2, term) each (M, B)."""
         take = np.take_along_axis

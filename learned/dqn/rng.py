@@ -46,6 +46,11 @@ class AgentStreams:
         self.keys = stream_key(np.asarray(seeds, dtype=np.uint64), stream)
         self.counter = np.zeros(len(self.keys), dtype=np.uint64)
 
+    def select(self, keep: np.ndarray) -> None:
+        """Keep only the agents where ``keep`` is True (their keys and counters, in order)."""
+        self.keys = self.keys[keep]
+        self.counter = self.counter[keep]
+
     def raw(self, k: int) -> np.ndarray:
         """(M, k) uint64 draws; advances every agent's counter by k."""
         idx = self.counter[:, None] + np.arange(k, dtype=np.uint64)[None, :]

@@ -41,7 +41,7 @@ from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, positio
 
 from .config import DQNConfig
 from .metrics import episodes_to_converge
-from .nets import Params, init_agent_params, layer_sizes, make_optimizer, q_all, q_taken, stack_params
+from .nets import Params, head_input, init_agent_params, layer_sizes, make_optimizer, q_all, stack_params, td_grads
 from .replay import StackedReplay
 from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
 
@@ -117,6 +117,16 @@ def evaluate_greedy(world: World, params: Params, head: str, max_steps: int) -> 
                           params[0].shape[0], max_steps)
 
 
+def clip_per_agent(params: Params, max_norm: float) -> None:
+    """Scale each agent's gradient (row k of every stacked tensor) to norm at most ``max_norm``.
+
+    The norm is over that agent's own parameters only, so clipping couples no agents."""
+    sq = sum(p.grad.pow(2).flatten(1).sum(1) for p in params)
+    scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+    for p in params:
+        p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
+
+
 class BatchedDQNTrainer:
     """M agents, one per seed; see the module docstring for the exact update."""
 
@@ -127,7 +137,9 @@ class BatchedDQNTrainer:
         self.world = world
         self.cfg = config.resolved(world)
         self.seeds = [int(s) for s in seeds]
-        self.m = len(self.seeds)
+        self.m = len(self.seeds)          # agents still in the batch
+        self.m_total = self.m
+        self.alive = np.arange(self.m)    # their indices among all agents
         self.reward_config = reward_config
         self.env = BatchedGridEnv(world, self.m, reward=reward, reward_config=reward_config,
                                   step_cap=self.cfg.step_cap, crash=self.cfg.crash)
@@ -179,39 +191,73 @@ class BatchedDQNTrainer:
             else:
                 v2 = q2_target.max(-1).values
             y = torch.from_numpy(r) + cfg.gamma * (1.0 - torch.from_numpy(term.astype(np.float32))) * v2
-        self.opt.zero_grad(set_to_none=True)
-        q = q_taken(self.online, cfg.head, pos_s, a_t)
-        per_agent = ((q - y) ** 2).mean(1)
-        per_agent.sum().backward()
+            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, pos_s, a_t), a_t, y, cfg.loss)
+        for p, g in zip(self.online, grads):
+            p.grad = g
+        if cfg.max_grad_norm is not None:
+            clip_per_agent(self.online, cfg.max_grad_norm)
         self.opt.step()
         self.updates += 1
         if self.updates % cfg.target_update == 0:
             self._refresh_target()
-        return per_agent.detach().numpy()
+        return per_agent.numpy()
+
+    def _drop(self, keep: np.ndarray) -> None:
+        """Remove the agents where ``keep`` is False from every stacked tensor and array.
+
+        Their results are already recorded; the others' weights, Adam moments, target networks,
+        replay rows, random streams and env states are carried over unchanged (agents are
+        independent), so dropping only saves compute."""
+        k = torch.from_numpy(np.flatnonzero(keep))
+        with torch.no_grad():
+            new_online = [p[k].detach().clone().requires_grad_(True) for p in self.online]
+            new_opt = make_optimizer(new_online, self.cfg.lr, self.cfg.adam_betas, self.cfg.adam_eps)
+            for old, new in zip(self.online, new_online):
+                st = self.opt.state.get(old)
+                if st:
+                    new_opt.state[new] = {"step": st["step"].clone(), "exp_avg": st["exp_avg"][k].clone(),
+                                          "exp_avg_sq": st["exp_avg_sq"][k].clone()}
+            self.target = [t[k].clone() for t in self.target]
+            if self.target_q is not None:
+                self.target_q = self.target_q[k].clone()
+        self.online, self.opt = new_online, new_opt
+        self.replay.select(keep)
+        self.explore.select(keep)
+        self.sample.select(keep)
+        self.env.select(keep)
+        self.alive = self.alive[keep]
+        self.m = int(keep.sum())
 
     def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200,
             max_env_steps: int | None = None) -> TrainResult:
         """Train until every agent has finished its episodes (or ``max_env_steps`` lockstep steps,
-        after which unfinished agents keep their current weights and unplayed episodes stay 0)."""
-        cfg, m, E = self.cfg, self.m, self.cfg.episodes
-        rows = np.arange(m)
-        returns = np.zeros((m, E))
-        success = np.zeros((m, E), dtype=bool)
-        crashed = np.zeros((m, E), dtype=bool)
-        steps = np.zeros((m, E), dtype=np.int64)
-        eps_rec = np.zeros((m, E))
-        ep_crash = np.zeros(m, dtype=bool)
-        done_eps = np.zeros(m, dtype=np.int64)
+        after which unfinished agents keep their current weights and unplayed episodes stay 0).
+
+        Agents that have finished are dropped from the batch (see :meth:`_drop`), so one trainer
+        runs once to completion; a run stopped by ``max_env_steps`` may be continued by calling
+        ``run`` again (its episodes are then counted afresh)."""
+        if self.m < self.m_total:
+            raise ParameterError("this trainer has finished training (its agents left the batch); make a new one")
+        cfg, M, E = self.cfg, self.m_total, self.cfg.episodes
+        returns = np.zeros((M, E))
+        success = np.zeros((M, E), dtype=bool)
+        crashed = np.zeros((M, E), dtype=bool)
+        steps = np.zeros((M, E), dtype=np.int64)
+        eps_rec = np.zeros((M, E))
+        ep_crash = np.zeros(M, dtype=bool)   # local rows (first self.m entries used)
+        done_eps = np.zeros(M, dtype=np.int64)  # local rows
+        done_global = np.zeros(M, dtype=np.int64)
         losses: list[np.ndarray] = []
         final = [torch.zeros_like(p, requires_grad=False) for p in self.online]
         state = self.env.reset()
         agent_steps = env_steps = 0
         t0 = time.perf_counter()
-        while True:
-            active = done_eps < E
-            if not active.any() or (max_env_steps is not None and env_steps >= max_env_steps):
-                break
-            eps = cfg.epsilon(done_eps)
+        while self.m > 0 and (max_env_steps is None or env_steps < max_env_steps):
+            m = self.m
+            gid = self.alive
+            de = done_eps[:m]
+            active = de < E
+            eps = cfg.epsilon(de)
             u = self.explore.uniform(2)
             with torch.no_grad():
                 q = q_all(self.online, cfg.head, self.pos[torch.from_numpy(state)][:, None, :])
@@ -219,45 +265,59 @@ class BatchedDQNTrainer:
             act = np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
             st = self.env.step(act)
             self.replay.add(st.prev_flat, act, st.reward, st.next_flat, st.terminated)
-            ep_crash |= st.crashed
+            ec = ep_crash[:m]
+            ec |= st.crashed
             env_steps += 1
             agent_steps += int(active.sum())
             fin = st.done & active
             if fin.any():
-                k, j = rows[fin], done_eps[fin]
+                k, j = gid[fin], de[fin]
                 returns[k, j] = st.episode_return[fin]
                 success[k, j] = st.reached[fin]
-                crashed[k, j] = ep_crash[fin]
+                crashed[k, j] = ec[fin]
                 steps[k, j] = st.episode_steps[fin]
                 eps_rec[k, j] = eps[fin]
-                done_eps[fin] += 1
-            ep_crash[st.done] = False
+                de[fin] += 1
+                done_global[k] += 1
+                ec[fin] = False
             state = st.state
             if self.replay.size >= cfg.learning_starts:
-                l = self._update()
-                l[~active] = np.nan
-                losses.append(l)
-            just = fin & (done_eps == E)
+                full = np.full(M, np.nan, dtype=np.float32)
+                full[gid] = self._update()
+                full[gid[~active]] = np.nan
+                losses.append(full)
+            just = fin & (de == E)
             if just.any():
-                k = torch.from_numpy(rows[just])
+                loc = torch.from_numpy(np.flatnonzero(just))
+                glob = torch.from_numpy(gid[just])
                 with torch.no_grad():
                     for f, p in zip(final, self.online):
-                        f[k] = p[k]
+                        f[glob] = p[loc]
+                keep = de < E
+                # Drop finished agents in groups (each drop copies the stacked state once).
+                if not keep.any() or (~keep).sum() >= max(1, m // 8):
+                    self._drop(keep)
+                    state = state[keep]
+                    done_eps[: self.m] = de[keep]
+                    ep_crash[: self.m] = ec[keep]
             if progress is not None and env_steps % progress_every == 0:
-                progress(self._snapshot(env_steps, agent_steps, done_eps, success, t0))
+                progress(self._snapshot(env_steps, agent_steps, done_global, success, t0))
         wall = time.perf_counter() - t0
         if progress is not None:
-            progress(self._snapshot(env_steps, agent_steps, done_eps, success, t0))
+            progress(self._snapshot(env_steps, agent_steps, done_global, success, t0))
         with torch.no_grad():
+            rest = done_global[self.alive] < E
+            loc = torch.from_numpy(np.flatnonzero(rest))
+            glob = torch.from_numpy(self.alive[rest])
             for f, p in zip(final, self.online):
-                f[torch.from_numpy(rows[done_eps < E])] = p[torch.from_numpy(rows[done_eps < E])]
+                f[glob] = p[loc].detach()
         params = final
         rollout = evaluate_greedy(self.world, params, cfg.head, cfg.step_cap)
         conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
         rc = self.reward_config
         rc_dict = None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc))
         return TrainResult(self.world, cfg, self.seeds, params, returns, success, crashed, steps, eps_rec,
-                           np.array(losses, dtype=np.float32).reshape(-1, m), conv, rollout,
+                           np.array(losses, dtype=np.float32).reshape(-1, M), conv, rollout,
                            agent_steps, env_steps, wall, rc_dict)
 
     def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
