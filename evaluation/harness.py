@@ -413,6 +413,7 @@ def run_cell(cell: Cell, seeds: tuple[int, ...] | None = None) -> list[RunRecord
         planner = make_planner(cell.entry.name, cell.entry.params)
     except Exception as exc:  # noqa: BLE001 - recorded, the other cells go on
         return [_error(_record(cell, s), exc) for s in seeds]
+    _warm_up(planner, ctx, cell)
     for s in seeds:
         rec = _record(cell, s)
         try:
@@ -425,6 +426,28 @@ def run_cell(cell: Cell, seeds: tuple[int, ...] | None = None) -> list[RunRecord
         rec.wall_s = rec.finished_at - rec.started_at
         out.append(rec)
     return out
+
+
+_warmed: set[str] = set()
+
+
+def _warm_up(planner: Any, ctx: WorldContext, cell: Cell) -> None:
+    """One untimed, short run per (planner configuration, world) and process, discarded.
+
+    The first run in a fresh worker pays one-off costs (imports, loading compiled kernels, building
+    the world's clearance raster) that are not planning time; without this the first seed of each
+    worker would be charged for them.
+    """
+    key = cell.key
+    if key in _warmed:
+        return
+    _warmed.add(key)
+    b = cell.entry.budget
+    short = Budget(time_s=0.05 if b.time_s is None else min(b.time_s, 0.05), steps=b.steps)
+    try:
+        planner.plan(ctx.world, short, int(cell.seeds[0]))
+    except Exception:  # noqa: BLE001 - the timed runs report any real error
+        pass
 
 
 def _run_learned(cell: Cell, seeds: tuple[int, ...]) -> list[RunRecord]:
