@@ -46,13 +46,15 @@ CrashMode = Literal["end", "refuse"]
 
 
 def default_step_cap(world: World) -> int:
-    """Default episode step cap: 4 × (H + W), about 4× the longest straight crossing.
+    """Default episode step cap: 2 × (H + W).
 
-    The paper gives no cap; this leaves room for detours around the trap obstacles while keeping
-    looping episodes of early exploration short.
+    The paper gives no cap. Twice the sum of the sides is 2.6–3.4× the optimal number of moves
+    on fig13 (32 moves, cap 80) and env1 (31 moves, cap 104), room for the detours around the
+    trap obstacles, while a hovering or looping agent (the literal cumulative reading) costs at
+    most that many steps per episode: the cap bounds the training time of a cell.
     """
     h, w = world.shape
-    return 4 * (h + w)
+    return 2 * (h + w)
 
 
 @dataclass(frozen=True)

@@ -239,3 +239,145 @@ def test_sb3_and_trapbench_reach_comparable_success():
     sb3_rate = sb3.success[:, -20:].mean()
     assert ours_rate > 0.5 and sb3_rate > 0.5
     assert abs(ours_rate - sb3_rate) < 0.3
+
+
+# --- learning checks against the exact optimum (value iteration on the grid MDP) ---------------
+
+def value_iteration(world: World, reward, gamma: float, iters: int = 400) -> np.ndarray:
+    """Plain Q* of the grid MDP (crash and goal terminal, no step cap): (cells, 8), by loops."""
+    from learned.gridenv import GridDynamics
+
+    dyn = GridDynamics.from_world(world)
+    n = dyn.num_cells
+    nxt = np.zeros((n, 8), dtype=np.int64)
+    rew = np.zeros((n, 8))
+    term = np.zeros((n, 8), dtype=bool)
+    for s in range(n):
+        for a in range(8):
+            s2, c, g = dyn.step(np.array([s]), np.array([a]))
+            nxt[s, a] = s2[0]
+            rew[s, a] = float(np.asarray(reward.step_reward(np.array([s]), s2, c, g)).reshape(-1)[0])
+            term[s, a] = bool(c[0] or g[0])
+    q = np.zeros((n, 8))
+    for _ in range(iters):
+        v = q.max(1)
+        q = rew + gamma * np.where(term, 0.0, v[nxt])
+    return q
+
+
+def optimal_steps(q_star: np.ndarray, world: World) -> int:
+    """Steps of the VI-optimal route from the start (traditional reward: V* = γ^(k-1) R_reach)."""
+    from learned.gridenv import GridDynamics
+
+    dyn = GridDynamics.from_world(world)
+    roll = greedy_policy_rollout(world, lambda f: q_star[f].argmax(-1))
+    assert roll.outcomes == [Outcome.REACHED]
+    return len(roll.paths[0]) - 1
+
+
+def greedy_policy_rollout(world: World, act):
+    from learned.gridenv import GridDynamics, greedy_rollout
+
+    return greedy_rollout(GridDynamics.from_world(world), act, 1, 4 * sum(world.shape))
+
+
+def wall_world() -> World:
+    occ = np.zeros((6, 6), dtype=bool)
+    occ[1:5, 3] = True
+    return World(occ, start=(0, 0), goal=(5, 5), name="wall6")
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One torch thread: the machine is shared, and small matmuls only lose from threading."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.mark.parametrize("head", ["action-out", "action-in"])
+def test_td_update_on_exhaustive_replay_converges_to_value_iteration(head):
+    """Fed every transition of the MDP, the trainer's own update must fit Q* (this checks reward
+    signs, terminal masking, the action ↔ move mapping and the target, independently of
+    exploration). With the old (0, 1) position input the fit drifted to errors of several units."""
+    from learned.dqn.nets import q_all
+    from learned.gridenv import GridDynamics, position_table
+    from learned.rewards import RewardConfig, build_grid_reward
+
+    w = wall_world()
+    reward = build_grid_reward(w, RewardConfig(model="traditional"))
+    cfg = DQNConfig(head=head, algo="ddqn", batch_size=64, target_update=100)
+    tr = BatchedDQNTrainer(w, cfg, [3, 4], reward=reward)
+    dyn = GridDynamics.from_world(w)
+    free = ~w.occ.ravel()
+    free[dyn.goal_flat] = False
+    s = np.repeat(np.flatnonzero(free), 8)
+    a = np.tile(np.arange(8), int(free.sum()))
+    s2, c, g = dyn.step(s, a)
+    r = reward.step_reward(s, s2, c, g)
+    for i in range(len(s)):
+        tr.replay.add(np.full(2, s[i]), np.full(2, a[i]), np.full(2, r[i]), np.full(2, s2[i]), np.full(2, c[i] | g[i]))
+    for _ in range(6000):
+        tr._update()
+    q_star = value_iteration(w, reward, cfg.gamma)
+    with torch.no_grad():
+        q = q_all(tr.online, head, torch.from_numpy(position_table(w.shape)).expand(2, -1, -1)).numpy()
+    err = np.abs(q[:, free] - q_star[free][None])
+    assert (err.mean(axis=(1, 2)) < 0.08).all() and (err.max(axis=(1, 2)) < 0.4).all(), err.max(axis=(1, 2))
+    # the learned greedy action is (near-)optimal in most cells
+    qs = q_star[free]
+    chosen = qs[np.arange(len(qs))[None, :], q[:, free].argmax(-1)]
+    assert ((chosen >= qs.max(1)[None] - 0.05).mean(1) > 0.85).all()
+
+
+def test_literal_reading_optimum_hovers_and_is_reported_trapped():
+    """Under the literal cumulative reading, circling next to the goal pays more than arriving
+    (learned/rewards.py): the exactly optimal policy never arrives, and the greedy evaluation
+    must call it trapped (a revisited state), not crashed or reached."""
+    from learned.rewards import RewardConfig, build_grid_reward
+
+    w = World(np.zeros((6, 6), dtype=bool), start=(0, 0), goal=(5, 5), name="open6")
+    q_star = value_iteration(w, build_grid_reward(w, RewardConfig(model="cumulative", reading="literal")), 0.95)
+    roll = greedy_policy_rollout(w, lambda f: q_star[f].argmax(-1))
+    assert roll.outcomes == [Outcome.TRAPPED]
+    last = roll.paths[0][-1]
+    assert max(abs(last[0] - 5), abs(last[1] - 5)) <= 2          # it hovers near the goal
+    q_pot = value_iteration(w, build_grid_reward(w, RewardConfig(model="cumulative", reading="potential")), 0.95)
+    assert greedy_policy_rollout(w, lambda f: q_pot[f].argmax(-1)).outcomes == [Outcome.REACHED]
+
+
+def test_agents_learn_the_optimal_route_on_a_small_open_world():
+    """The regression the equivalence test could not see: on an open 6 × 6 world with the
+    traditional reward, most agents must reach the goal greedily after 150 episodes, by routes at
+    most twice value iteration's optimum (some within one move of it: the value gap between
+    routes of k and k + 2 moves is only about 10% under γ = 0.95). With the old (0, 1) input and 100-update
+    target delay, 0 of 8 reached at 100 episodes."""
+    from learned.rewards import RewardConfig, build_grid_reward
+
+    w = World(np.zeros((6, 6), dtype=bool), start=(0, 0), goal=(5, 5), name="open6")
+    rc = RewardConfig(model="traditional")
+    res = BatchedDQNTrainer(w, DQNConfig(head="action-out", episodes=150), list(range(8)), reward_config=rc).run()
+    best = optimal_steps(value_iteration(w, build_grid_reward(w, rc), 0.95), w)
+    reached = [k for k, o in enumerate(res.rollout.outcomes) if o is Outcome.REACHED]
+    assert len(reached) >= 5, res.outcome_counts()
+    moves = np.array([len(res.rollout.paths[k]) - 1 for k in reached])
+    assert (moves <= 2 * best).all() and moves.min() <= best + 1, (moves, best)
+    assert res.success[:, -20:].mean() > 0.4
+
+
+def test_agent_in_batch_equals_agent_alone():
+    """Finished agents leave the batch at different times; no agent may notice."""
+    w = small_world()
+    cfg = tiny_config(episodes=10)
+    batch = BatchedDQNTrainer(w, cfg, [7, 8, 9], reward=TableReward(w)).run()
+    assert len(set(batch.steps.sum(1).tolist())) > 1      # they did finish at different steps
+    for k, seed in enumerate([7, 8, 9]):
+        alone = BatchedDQNTrainer(w, cfg, [seed], reward=TableReward(w)).run()
+        np.testing.assert_array_equal(batch.steps[k], alone.steps[0])
+        np.testing.assert_array_equal(batch.success[k], alone.success[0])
+        for pb, pa in zip(batch.params, alone.params):
+            np.testing.assert_allclose(pb[k].numpy(), pa[0].numpy(), rtol=1e-5, atol=1e-6)
+    assert batch.outcome_counts() == {"reached": sum(o is Outcome.REACHED for o in batch.rollout.outcomes),
+                                      "trapped": sum(o is Outcome.TRAPPED for o in batch.rollout.outcomes),
+                                      "crashed": sum(o is Outcome.CRASHED for o in batch.rollout.outcomes)}

@@ -5,8 +5,8 @@ cells. For a non-square H × W map we take N = max(H, W). So on the 20 × 20 fig
 mini-batch is 2N = 40 and the replay capacity N × 100000 = 2 000 000 transitions per agent.
 
 Where the paper is silent (documented choices, docs/dqn.md): Adam with learning rate 1e-3; hard
-target-network copy every 100 gradient updates; learning starts once a mini-batch is stored; one
-gradient update per environment step; step cap 4 (H + W) per episode; 300 episodes; convergence
+target-network copy every 250 gradient updates; learning starts once a mini-batch is stored; one
+gradient update per environment step; step cap 2 (H + W) per episode; 300 episodes; convergence
 = moving average of success over 20 episodes ≥ 0.8 from then on.
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ class DQNConfig:
     eps_start: float = 0.9
     eps_step: float = 0.01               # decrease per finished episode
     eps_min: float = 0.1
-    target_update: int = 100             # gradient updates between hard target copies
+    target_update: int = 250             # gradient updates between hard target copies
     loss: Literal["squared", "huber"] = "squared"   # TD loss: eq. (4)'s squared error or Huber (SB3's)
     max_grad_norm: float | None = None   # per-agent gradient norm clip; None: no clipping
     learning_starts: int | None = None   # stored transitions before learning; None: batch size
