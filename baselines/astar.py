@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from worldgen.distance import (_COST, _DC, _DR, _before, _sift_down, _sift_up, check_cell, check_grid,
-                               distance_field, prepared_grid)
+from worldgen.distance import (_COST, _DC, _DR, _before, _sift_down, _sift_up, check_cell, check_grid, distance_field,
+                               prepared_grid)
 from worldgen.errors import ParameterError
 from worldgen.planning import Budget, Outcome, PlanResult, cells_to_trajectory
 from worldgen.world import Cell, World

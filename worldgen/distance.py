@@ -22,7 +22,7 @@ from numba import njit
 
 from .errors import WorldError
 from .grid import MOVE_COSTS, MOVES
-from .world import Cell
+from .world import Cell, as_cell
 
 __all__ = ["distance_field", "prepared_grid", "check_grid", "check_cell", "PreparedGrid"]
 
@@ -214,13 +214,8 @@ def check_grid(occ: Any) -> np.ndarray:
 
 
 def check_cell(occ: np.ndarray, cell: Any, what: str) -> Cell:
-    try:
-        r, c = cell
-        ri, ci = int(r), int(c)
-    except (TypeError, ValueError) as exc:
-        raise WorldError(f"{what} must be a (row, col) pair of integers, got {cell!r}") from exc
-    if ri != r or ci != c:
-        raise WorldError(f"{what} must be a (row, col) pair of integers, got {cell!r}")
+    """``cell`` as a (row, col) pair, checked to be a free in-bounds cell of ``occ``."""
+    ri, ci = as_cell(cell, what)
     h, w = occ.shape
     if not (0 <= ri < h and 0 <= ci < w):
         raise WorldError(f"{what} {(ri, ci)} is outside the {h}x{w} grid")

@@ -18,7 +18,8 @@ from .errors import WorldError
 Cell = tuple[int, int]
 
 
-def _as_cell(value: Any, what: str) -> Cell:
+def as_cell(value: Any, what: str) -> Cell:
+    """Parse a (row, col) pair of integers (numpy ints and integral floats accepted)."""
     try:
         r, c = value
         r_i, c_i = int(r), int(c)
@@ -58,7 +59,7 @@ class World:
         occ.flags.writeable = False
         object.__setattr__(self, "occ", occ)
         for what in ("start", "goal"):
-            cell = _as_cell(getattr(self, what), what)
+            cell = as_cell(getattr(self, what), what)
             r, c = cell
             if not (0 <= r < occ.shape[0] and 0 <= c < occ.shape[1]):
                 raise WorldError(f"world {self.name!r}: {what} {cell} is outside the {occ.shape[0]}x{occ.shape[1]} grid")
