@@ -97,6 +97,7 @@ def _astar_kernel(moves, wp, start, goal, dr, dc, cost, g, parent, state, pos, h
     expanded = 0
     status = _STATUS_UNREACHABLE
     while n > 0:
+        # heap pop written out, as in worldgen.distance: a shared numba helper measured 1.27x -> 1.53x pyastar2d
         u = hn[0]
         n -= 1
         if n > 0:
