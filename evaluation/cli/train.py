@@ -46,10 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(the only one for sb3-dqn)")
     p.add_argument("--crash", choices=("end", "refuse"), default="end",
                    help="a crash ends the episode (default) or the move is refused and R_crash paid")
-    p.add_argument("--step-cap", type=int, default=None, help="steps per episode (default 4 (H + W))")
+    p.add_argument("--step-cap", type=int, default=None, help="steps per episode (default 2 (H + W))")
     p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--target-update", type=int, default=None, help="gradient updates between target copies (default 100)")
+    p.add_argument("--target-update", type=int, default=None, help="gradient updates between target copies (default 250)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the trapbench trainer (default 1)")
     p.add_argument("--jobs", type=int, default=None, help="sb3-dqn: parallel processes (default: one per core)")
     p.add_argument("-o", "--output", type=Path, default=None, help="run directory to write")
