@@ -19,7 +19,8 @@ from .dqn.config import DQNConfig
 from .dqn.nets import Params, layer_sizes
 
 FORMAT = "trapbench-grid-agents"
-FORMAT_VERSION = 1
+#: 2: the position input is centred in (-1, 1) (version 1 weights expect (0, 1)).
+FORMAT_VERSION = 2
 
 
 @dataclass

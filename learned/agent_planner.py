@@ -44,7 +44,7 @@ class GridAgentPlanner:
         if tuple(world.shape) != tuple(b.world_shape):
             raise WorldError(f"agent trained on a {b.world_shape[0]}x{b.world_shape[1]} world ({b.world_name!r}) "
                              f"cannot plan on the {world.shape[0]}x{world.shape[1]} world {world.name!r}")
-        cap = budget.steps if budget.steps is not None else (b.config.step_cap or 4 * sum(world.shape))
+        cap = budget.steps if budget.steps is not None else (b.config.step_cap or 2 * sum(world.shape))
         t0 = time.perf_counter()
         policy = greedy_policy(self.params, b.config.head, torch.from_numpy(position_table(world.shape)))
         roll = greedy_rollout(GridDynamics.from_world(world), policy, 1, int(cap))
