@@ -1,9 +1,10 @@
 """M independent Q networks as stacked tensors, and an Adam that keeps them independent.
 
 Layer ``i`` of all agents is one weight tensor (M, in, out) and one bias (M, 1, out); a forward
-pass is a chain of ``torch.baddbmm``. Nothing couples agents: the loss is a sum of per-agent
-losses, so each agent's gradient is its own, and :class:`StackedAdam` is elementwise (with a
-per-agent step count and an optional mask that freezes agents that finished training).
+pass is a chain of ``torch.baddbmm``, the TD gradient a hand-written backward pass
+(:func:`td_grads`). Nothing couples agents: the loss is a sum of per-agent losses, so each
+agent's gradient is its own, and Adam is elementwise (all agents update at every step, so they
+share its step count; agents that finish leave the stacked tensors, see the trainer).
 
 Heads: ``action-out`` maps [x, y] to 8 Q values; ``action-in`` (the paper's) maps
 [x, y, dx, dy] to one Q value, evaluated for the 8 unit steps to get all Q values.

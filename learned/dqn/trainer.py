@@ -4,9 +4,9 @@ Per agent: its own weights, target network, Adam state (elementwise over the sta
 replay memory (a row of :class:`StackedReplay`), ε schedule (by its own finished-episode count) and
 random streams (:class:`AgentStreams`, keyed by the agent's seed). The M agents share only the
 world, the reward table and the tensor operations. When an agent finishes ``config.episodes``
-episodes its weights are taken as its result (after that step's update); it keeps computing in
-the lockstep batch (that costs nothing extra) but nothing it does afterwards is recorded or kept,
-and it cannot influence the others. Training ends when every agent has finished.
+episodes its weights are taken as its result (after that step's update); until it is dropped
+from the stacked tensors (finished agents leave in groups of at least M/8) nothing it does is
+recorded or kept, and it cannot influence the others. Training ends when every agent has finished.
 
 Per environment step and agent, in this order (Algorithm 2; a plain single-agent implementation in
 tests/test_dqn.py follows the same order and random draws and matches update for update):
@@ -16,7 +16,8 @@ tests/test_dqn.py follows the same order and random draws and matches update for
 2. the environment step, the transition (s, a, r, s', terminal) stored;
 3. once ``learning_starts`` transitions are stored, one gradient update on B = batch_size
    transitions drawn uniformly (B sampling draws): loss = mean over the batch of the squared TD
-   error (eq. 4), target r + γ (1 − terminal) max_a' Q⁻(s', a') (DQN) or
+   error (eq. 4; or Huber, ``config.loss``), optionally each agent's gradient clipped to
+   ``config.max_grad_norm``, target r + γ (1 − terminal) max_a' Q⁻(s', a') (DQN) or
    Q⁻(s', argmax_a' Q(s', a')) (Double DQN); Adam step; every ``target_update`` updates the
    target network is set to the online one.
 
