@@ -42,6 +42,7 @@ builds every planner and checks every agent config once (unknown names, bad valu
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.resources
@@ -79,9 +80,18 @@ class Entry:
     index: int = 0                 # position among the experiment's entries
 
     def config(self) -> dict[str, Any]:
-        """Everything about the entry that determines a run's result, except world and seed."""
-        return {"kind": self.kind, "name": self.name, "params": self.params,
-                "budget": {"time_s": self.budget.time_s, "steps": self.budget.steps}}
+        """Everything about the entry that determines a run's result, except world and seed.
+
+        For an agent this includes the trainer's fully resolved settings (defaults and trainer
+        revision, when its backend reports them), so changing a default invalidates stored runs.
+        """
+        out = {"kind": self.kind, "name": self.name, "params": self.params,
+               "budget": {"time_s": self.budget.time_s, "steps": self.budget.steps}}
+        if self.kind == "agent":
+            resolved = _resolved_agent_config(self.name, self.params)
+            if resolved is not None:
+                out["resolved"] = resolved
+        return out
 
     def config_hash(self) -> str:
         return stable_hash(self.config())
@@ -153,6 +163,22 @@ class Experiment:
 
     def n_runs(self) -> int:
         return sum(len(e.seeds) * len(e.worlds) for e in self.entries)
+
+
+@functools.lru_cache(maxsize=None)
+def _resolved_cached(algo: str, params_json: str) -> dict[str, Any] | None:
+    from .harness import NotAvailableError, _backend
+
+    try:
+        backend = _backend(algo)
+    except NotAvailableError:
+        return None
+    resolve = getattr(backend, "resolved", None)
+    return None if resolve is None else resolve(json.loads(params_json))
+
+
+def _resolved_agent_config(algo: str, params: dict[str, Any]) -> dict[str, Any] | None:
+    return _resolved_cached(algo, json.dumps(params, sort_keys=True))
 
 
 def stable_hash(obj: Any) -> str:

@@ -69,6 +69,18 @@ class DQNBackend:
     def check(self, config: dict[str, Any]) -> None:
         self.split(config)
 
+    def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
+        """Every setting a run of this config uses, defaults included, plus the trainer revision.
+
+        It goes into the run key, so a changed default or trainer never reuses stale stored runs.
+        """
+        from dataclasses import asdict
+
+        from learned.dqn import TRAINER_REVISION
+
+        dqn, rew = self.split(config)
+        return {"trainer_revision": TRAINER_REVISION, "dqn": asdict(dqn), "reward": asdict(rew)}
+
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
         from learned.dqn import evaluate_greedy, train_agents
 
