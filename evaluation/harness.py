@@ -267,8 +267,24 @@ class RunRecord:
     finished_at: float = 0.0
 
 
+#: Disc radius (cells) of the harness's centreline check against polygon geometry.
+CENTRELINE_RADIUS_CELLS = 1e-6
+
+
 def first_collision(world: World, traj: np.ndarray) -> int | None:
-    """Index of the first segment (or point, for a one-point trajectory) that leaves the map or enters an obstacle."""
+    """Index of the first segment (or point, for a one-point trajectory) that leaves the map or enters an obstacle.
+
+    The obstacles are the world's continuous geometry: for a world with building polygons (the
+    London block) the polygons themselves, checked exactly for the centreline (the conservative
+    grid covers more than the buildings, so a valid flight may cross obstacle *cells*); otherwise
+    the obstacle cells, sampled every ``SAMPLE_STEP`` cells along each segment.
+    """
+    if world.metadata.get("obstacle_polygons"):
+        from worldgen.continuous import continuous_world, validate_trajectory
+
+        # a point disc (1e-6 cell): the validator allows touching, so radius 0 would accept points inside
+        check = validate_trajectory(continuous_world(world, CENTRELINE_RADIUS_CELLS), traj)
+        return None if check.ok else int(check.first_bad or 0)
     t = np.asarray(traj, dtype=float).reshape(-1, 2) / world.cell_size  # cell units, x = col, y = row
     h, w = world.shape
     if len(t) == 1:
