@@ -17,7 +17,7 @@ import numpy as np
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .gridenv import CrashMode, GridDynamics, default_step_cap, make_grid_reward
+from .gridenv import CrashMode, env_setup
 
 
 @dataclass
@@ -49,21 +49,9 @@ class BatchedGridEnv:
                  step_cap: int | None = None, crash: CrashMode = "end") -> None:
         if int(agents) < 1:
             raise ParameterError(f"number of agents must be at least 1, got {agents!r}")
-        if crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
-        if step_cap is not None and int(step_cap) < 1:
-            raise ParameterError(f"step cap must be a positive integer, got {step_cap!r}")
-        if reward is None:
-            if reward_config is None:
-                from learned.rewards import RewardConfig
-
-                reward_config = RewardConfig()
-            reward = make_grid_reward(world, reward_config)
         self.world = world
         self.agents = int(agents)
-        self.reward = reward
-        self.dynamics = GridDynamics.from_world(world)
-        self.step_cap = default_step_cap(world) if step_cap is None else int(step_cap)
+        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
         self.crash_mode: CrashMode = crash
         self.state = np.full(self.agents, self.dynamics.start_flat, dtype=np.int64)
         self.t = np.zeros(self.agents, dtype=np.int64)

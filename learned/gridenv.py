@@ -123,6 +123,26 @@ def make_grid_reward(world: World, config: Any) -> Any:
     return build_grid_reward(world, config)
 
 
+def env_setup(world: World, reward: Any, reward_config: Any, step_cap: int | None,
+              crash: str) -> tuple[Any, GridDynamics, int]:
+    """Validate the settings shared by the single and batched envs; (reward, dynamics, step cap).
+
+    ``reward`` None builds it from ``reward_config`` (None = ``RewardConfig()`` defaults).
+    """
+    if crash not in ("end", "refuse"):
+        raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
+    if step_cap is not None and int(step_cap) < 1:
+        raise ParameterError(f"step cap must be a positive integer, got {step_cap!r}")
+    if reward is None:
+        if reward_config is None:
+            from learned.rewards import RewardConfig
+
+            reward_config = RewardConfig()
+        reward = make_grid_reward(world, reward_config)
+    cap = default_step_cap(world) if step_cap is None else int(step_cap)
+    return reward, GridDynamics.from_world(world), cap
+
+
 class GridNavEnv(gym.Env):
     """One agent on the grid MDP (see the module docstring).
 
@@ -139,20 +159,8 @@ class GridNavEnv(gym.Env):
             from worldgen.registry import load_world
 
             world = load_world(world)
-        if crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
-        if step_cap is not None and int(step_cap) < 1:
-            raise ParameterError(f"step cap must be a positive integer, got {step_cap!r}")
-        if reward is None:
-            if reward_config is None:
-                from learned.rewards import RewardConfig
-
-                reward_config = RewardConfig()
-            reward = make_grid_reward(world, reward_config)
         self.world = world
-        self.reward = reward
-        self.dynamics = GridDynamics.from_world(world)
-        self.step_cap = default_step_cap(world) if step_cap is None else int(step_cap)
+        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
         self.crash_mode: CrashMode = crash
         self._pos = position_table(world.shape)
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
