@@ -14,6 +14,8 @@ from worldgen import movingai as mai
 from worldgen.errors import FileFormatError, ParameterError, TrapbenchError, WorldError
 from worldgen.registry import resolve
 
+from mutation import apply_edits
+
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -166,14 +168,7 @@ VALID_MAP = map_source(["..@.G", "@.S.T", "O..W."], "\r\n", final=False).encode(
                           st.integers(0, 255)), min_size=1, max_size=4))
 def test_mutated_map_raises_only_format_error(edits: list[tuple[int, str, int]]) -> None:
     data = bytearray(VALID_MAP)
-    for pos, op, byte in edits:
-        pos = min(pos, len(data) - 1)
-        if op == "del" and len(data) > 1:
-            del data[pos]
-        elif op == "ins":
-            data.insert(pos, byte)
-        else:
-            data[pos] = byte
+    apply_edits(data, edits)
     try:
         occ = mai.read_map_text(bytes(data), "m.map")
     except FileFormatError:
@@ -290,14 +285,7 @@ VALID_SCEN = "version 1\n0\tm.map\t4\t4\t0\t0\t3\t3\t4.24264069\n1\tm.map\t4\t4\
                           st.characters(codec="utf-8")), min_size=1, max_size=4))
 def test_mutated_scen_raises_only_format_error(edits: list[tuple[int, str, str]]) -> None:
     text = list(VALID_SCEN)
-    for pos, op, ch in edits:
-        pos = min(pos, len(text) - 1)
-        if op == "del" and len(text) > 1:
-            del text[pos]
-        elif op == "ins":
-            text.insert(pos, ch)
-        else:
-            text[pos] = ch
+    apply_edits(text, edits)
     try:
         scens = mai.read_scen_text("".join(text), "m.scen")
     except FileFormatError:

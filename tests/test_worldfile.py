@@ -15,6 +15,8 @@ from worldgen.errors import FileFormatError, ParameterError, TrapbenchError, Wor
 from worldgen.registry import resolve
 from worldgen.world import World
 
+from mutation import apply_edits
+
 FAST = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -230,14 +232,7 @@ VALID_TEXT = wf.world_text(World(np.array([[False, True], [False, False]]), (0, 
                 min_size=1, max_size=3))
 def test_mutated_file_raises_only_format_error(edits: list[tuple[int, str, str]]) -> None:
     text = list(VALID_TEXT)
-    for pos, op, ch in edits:
-        pos = min(pos, len(text) - 1)
-        if op == "del" and len(text) > 1:
-            del text[pos]
-        elif op == "ins":
-            text.insert(pos, ch)
-        else:
-            text[pos] = ch
+    apply_edits(text, edits)
     try:
         w = wf.world_from_text("".join(text), "m.json")
     except FileFormatError:
