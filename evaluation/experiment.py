@@ -27,10 +27,14 @@ File format (every key except ``name`` and at least one entry is optional)::
     label = "DQN-RS"
     paper = "DQN-RS"               # the paper's Table 6 row to show beside ours
     agents = 100                   # agent seeds: seed .. seed+agents-1 (or `seeds = [...]`)
+    batch = 25                     # agents trained together (default: all of them in one batch)
     config = { reward = "cumulative", rs = "hard", episodes = 300 }
 
 A *cell* is (world, configuration, seeds). A planner cell runs its seeds one after another; a
-learned cell trains its agents in one batch. Each seed of a cell is one *run* — one row of the
+learned cell trains its agents in one batch (or, with ``batch``, in batches of that many agents:
+smaller work units that run in parallel and resume separately; an agent's result then differs
+from the one-batch result by float rounding only — batched matrix products of another shape
+round differently and training amplifies it — so ``batch`` is part of the run key). Each seed of a cell is one *run* — one row of the
 results store — keyed by a hash of everything that determines its result (world content,
 configuration, seed), so rerunning an experiment skips the runs already stored, and two
 experiments that share a run share its row.
@@ -59,7 +63,8 @@ from worldgen.planning import Budget
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _TOP_KEYS = {"name", "description", "seed", "worlds", "plugins", "chunk", "budget", "planner", "agent"}
 _PLANNER_KEYS = {"name", "label", "params", "seeds", "seed", "budget", "worlds", "optional", "paper"}
-_AGENT_KEYS = {"algo", "label", "paper", "agents", "seeds", "seed", "config", "budget", "worlds", "optional"}
+_AGENT_KEYS = {"algo", "label", "paper", "agents", "seeds", "seed", "config", "budget", "worlds", "optional",
+               "batch"}
 _BUDGET_KEYS = {"time_s", "steps"}
 MAX_SEEDS = 100_000
 
@@ -78,6 +83,7 @@ class Entry:
     optional: bool = False
     paper: str | None = None
     index: int = 0                 # position among the experiment's entries
+    batch: int | None = None       # agents trained together (None: all seeds in one batch)
 
     def config(self) -> dict[str, Any]:
         """Everything about the entry that determines a run's result, except world and seed.
@@ -88,6 +94,8 @@ class Entry:
         out = {"kind": self.kind, "name": self.name, "params": self.params,
                "budget": {"time_s": self.budget.time_s, "steps": self.budget.steps}}
         if self.kind == "agent":
+            if self.batch is not None:
+                out["batch"] = self.batch
             resolved = _resolved_agent_config(self.name, self.params)
             if resolved is not None:
                 out["resolved"] = resolved
@@ -147,18 +155,17 @@ class Experiment:
         return list(seen)
 
     def cells(self, *, validated: bool = True) -> list[Cell]:
-        """Expand into work units: planner entries split into chunks of ``chunk`` seeds, agents whole."""
+        """Expand into work units: planner entries split into chunks of ``chunk`` seeds, agents into
+        batches of ``batch`` (default: whole)."""
         if validated and not self.world_hashes:
             raise TrapbenchError(f"experiment {self.name!r}: validate() it before expanding it into cells")
         out: list[Cell] = []
         for e in self.entries:
             for w in e.worlds:
                 wh = self.world_hashes.get(w, "")
-                if e.kind == "agent":
-                    out.append(Cell(e, w, wh, e.seeds))
-                else:
-                    for i in range(0, len(e.seeds), self.chunk):
-                        out.append(Cell(e, w, wh, e.seeds[i:i + self.chunk]))
+                size = (e.batch or len(e.seeds)) if e.kind == "agent" else self.chunk
+                for i in range(0, len(e.seeds), size):
+                    out.append(Cell(e, w, wh, e.seeds[i:i + size]))
         return out
 
     def n_runs(self) -> int:
@@ -290,8 +297,11 @@ def parse_experiment(text: str, source: str = "<experiment>") -> Experiment:
             paper = t.get("paper")
             if paper is not None and not isinstance(paper, str):
                 raise bad(f"{where}: `paper` must be a string", "paper")
+            batch = None
+            if "batch" in t:
+                batch = _int(t["batch"], f"{where}: batch", bad, min_value=1)
             entries.append(Entry(kind, ename.strip(), label, dict(params), seeds, budget, tuple(ew),
-                                 optional, paper, len(entries)))
+                                 optional, paper, len(entries), batch))
     if not entries:
         raise bad("no [[planner]] or [[agent]] entries")
     labels = [e.label for e in entries]

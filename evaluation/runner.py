@@ -54,12 +54,17 @@ def default_jobs() -> int:
 
 
 def pending_work(exp: Experiment, store: Store) -> tuple[list[tuple[Cell, tuple[int, ...]]], int]:
-    """The (cell, seeds still to run) pairs of a validated experiment, and the number of runs already done."""
+    """The (cell, seeds still to run) pairs of a validated experiment, and the number of runs already done.
+
+    A learned cell is all or nothing: its agents train together and an agent's result depends (by
+    float rounding) on the batch it trained in, so a partly stored cell is retrained whole."""
     cells = exp.cells()
     done = store.done_keys(c.run_key(s) for c in cells for s in c.seeds)
     work, skipped = [], 0
     for c in cells:
         todo = tuple(s for s in c.seeds if c.run_key(s) not in done)
+        if todo and c.entry.kind == "agent":
+            todo = c.seeds
         skipped += len(c.seeds) - len(todo)
         if todo:
             work.append((c, todo))

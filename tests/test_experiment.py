@@ -58,6 +58,22 @@ def test_cells_chunk_planners_but_not_agents() -> None:
     assert keys == [c.run_key(s) for c in again for s in c.seeds]
 
 
+def test_agent_batch_splits_cells_and_enters_the_run_key() -> None:
+    batched = BASIC.replace("agents = 4\n", "agents = 4\nbatch = 3\n")
+    exp = validate(parse_experiment(batched, "b.toml"))
+    toy = [c for c in exp.cells() if c.entry.kind == "agent" and c.world == "evaltest-open"]
+    assert [c.seeds for c in toy] == [(100, 101, 102), (103,)]
+    whole = [c for c in validate(parse_experiment(BASIC, "b.toml")).cells()
+             if c.entry.kind == "agent" and c.world == "evaltest-open"][0]
+    # another batching rounds differently, so it is another run; no batch keeps the old keys
+    assert toy[0].run_key(100) != whole.run_key(100)
+    assert "batch" not in whole.entry.config() and toy[0].entry.config()["batch"] == 3
+    with pytest.raises(FileFormatError, match="batch must be at least 1"):
+        parse_experiment(BASIC.replace("agents = 4\n", "agents = 4\nbatch = 0\n"), "b.toml")
+    with pytest.raises(FileFormatError, match="unknown key"):
+        parse_experiment(BASIC.replace("seeds = 5\n", "seeds = 5\nbatch = 2\n"), "b.toml")
+
+
 def test_run_key_depends_on_what_determines_the_result() -> None:
     exp = validate(parse_experiment(BASIC, "x"))
     c = exp.cells()[0]

@@ -88,6 +88,24 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path: Path) -> None:
     assert again.skipped_runs == len(rows) - 2 and again.error_runs == 2 and again.done_runs == 0
 
 
+def test_a_partly_stored_learned_cell_is_retrained_whole(tmp_path: Path) -> None:
+    store = Store(tmp_path / "s.db")
+    exp = validate(parse_experiment(EXP, "e"))
+    run_experiment(exp, store, jobs=1, show_progress=False)
+    toy = [c for c in exp.cells() if c.entry.kind == "agent"][0]
+    with store.conn:
+        store.conn.execute("DELETE FROM runs WHERE run_key = ?", (toy.run_key(toy.seeds[-1]),))
+    work, skipped = pending_work(exp, store)
+    learned = [(c.title, s) for c, s in work if c.entry.kind == "agent"]
+    assert learned == [(toy.title, toy.seeds)]
+    assert skipped == exp.n_runs() - 2 - len(toy.seeds)   # the error rows of boom are pending too
+    # the retrained batch reproduces the stored agents (same batch, same seeds)
+    before = {k: v for k, v in _rows(store).items() if k in {toy.run_key(s) for s in toy.seeds}}
+    run_experiment(exp, store, jobs=1, show_progress=False)
+    after = {k: v for k, v in _rows(store).items() if k in before}
+    assert after == before and len(_rows(store)) == exp.n_runs()
+
+
 def test_a_dying_worker_is_recorded_as_an_error(tmp_path: Path) -> None:
     text = ('name = "die"\nplugins = ["eval_plugin"]\nworlds = ["evaltest-open"]\nchunk = 1\n'
             '[[planner]]\nname = "evaltest-die"\nseeds = 3\n')
