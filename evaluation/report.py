@@ -302,24 +302,33 @@ def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -
              "converge (an agent that never converged counts at its full budget); *fewer episodes* = "
              "1 − E_cumulative / E_traditional, *efficiency gain* = E_traditional / E_cumulative − 1 "
              "(the two readings of the paper's percentage), with bootstrap 95 % intervals (agents resampled "
-             "within each group).")
+             "within each group). Where only one group converged at all, its E is exact and the other's a "
+             "lower bound, so the percentages understate the difference.")
     L.append("")
-    L.append("| traditional | cumulative | world | E traditional | E cumulative | fewer episodes | "
-             "efficiency gain | paper |")
-    L.append("|---|---|---|---|---|---|---|---|")
+    L.append("| traditional | cumulative | world | converged (trad. / cum.) | E traditional | E cumulative | "
+             "fewer episodes | efficiency gain | paper |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     for a, b in pairs:
         for w in worlds:
-            ta, tb = _censored_episodes(_ok(by.get((a.label, w), []))), _censored_episodes(_ok(by.get((b.label, w), [])))
+            oa, ob = _ok(by.get((a.label, w), [])), _ok(by.get((b.label, w), []))
+            ta, tb = _censored_episodes(oa), _censored_episodes(ob)
             ta, tb = ta[np.isfinite(ta)], tb[np.isfinite(tb)]
             if not len(ta) or not len(tb):
+                continue
+            na = sum(r["episodes_to_converge"] is not None for r in oa)
+            nb = sum(r["episodes_to_converge"] is not None for r in ob)
+            conv = f"{na}/{len(oa)} / {nb}/{len(ob)}"
+            if na == 0 and nb == 0:
+                L.append(f"| {a.label} | {b.label} | {w} | {conv} | not measurable: no agent converged in "
+                         f"either group within its budget | | | | {100 * PAPER_EFFICIENCY_GAIN:.1f}% |")
                 continue
             ea, eb = ta.mean(), tb.mean()
             ra = rng.choice(ta, (2000, len(ta))).mean(axis=1)
             rb = rng.choice(tb, (2000, len(tb))).mean(axis=1)
             fewer = 1 - rb / ra
             gain = ra / rb - 1
-            L.append(f"| {a.label} | {b.label} | {w} | {ea:.1f} | {eb:.1f} | "
+            L.append(f"| {a.label} | {b.label} | {w} | {conv} | {ea:.1f} | {eb:.1f} | "
                      f"{100 * (1 - eb / ea):.1f}% [{100 * np.quantile(fewer, 0.025):.1f}, "
                      f"{100 * np.quantile(fewer, 0.975):.1f}] | {100 * (ea / eb - 1):.1f}% "
                      f"[{100 * np.quantile(gain, 0.025):.1f}, {100 * np.quantile(gain, 0.975):.1f}] | "

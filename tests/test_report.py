@@ -100,7 +100,8 @@ def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
     # cumulative converges in half the episodes of traditional for the same seeds
     eff = next(line for line in text.splitlines() if line.startswith("| toy traditional | toy cumulative | evaltest-open"))
     cols = [c.strip() for c in eff.strip("|").split("|")]
-    e_trad, e_cum, fewer = float(cols[3]), float(cols[4]), cols[5]
+    assert cols[3] == "6/8 / 6/8"   # converged agents: the trapped ones (seed % 4 == 3) never do
+    e_trad, e_cum, fewer = float(cols[4]), float(cols[5]), cols[6]
     assert e_cum < e_trad and abs(float(fewer.split("%")[0]) - 100 * (1 - e_cum / e_trad)) < 0.5
     figs = sorted(p.name for p in (tmp_path / "reports" / "rep_figures").iterdir())
     assert "trapped_rates.png" in figs and "trajectories_evaltest-wall.png" in figs
@@ -109,6 +110,15 @@ def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
         assert (tmp_path / "reports" / "rep_figures" / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"rep_figures/{f}" in text
     assert eval_plugin is not None
+
+
+def test_efficiency_is_not_measurable_when_no_agent_converged(tmp_path: Path) -> None:
+    never = REPORT_EXP.replace('name = "rep"', 'name = "never"').replace("agents = 8", "seeds = [3, 7, 11]")
+    store = Store(tmp_path / "n.db")
+    run_experiment(validate(parse_experiment(never, "never.toml")), store, jobs=1, show_progress=False)
+    text = write_report(store, "never", tmp_path / "never.md").read_text()
+    eff = next(line for line in text.splitlines() if line.startswith("| toy traditional | toy cumulative | evaltest-open"))
+    assert "0/3 / 0/3" in eff and "not measurable: no agent converged" in eff
 
 
 def test_report_counts_only_the_experiments_runs(tmp_path: Path) -> None:
