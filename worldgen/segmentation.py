@@ -399,6 +399,27 @@ class Segmentation:
         Rr, Rc = self.grid_shape
         return min(r // s, Rr - 1) * Rc + min(c // s, Rc - 1)
 
+    def owner_map(self) -> np.ndarray:
+        """(H, W) int64 map of :meth:`region_of` for every cell (computed at once)."""
+        H, W = self.shape
+        s = self.params.region - 1
+        Rr, Rc = self.grid_shape
+        a = np.minimum(np.arange(H) // s, Rr - 1)
+        b = np.minimum(np.arange(W) // s, Rc - 1)
+        return (a[:, None] * Rc + b[None, :]).astype(np.int64)
+
+    def border_index(self, region: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Border index ``k`` (0..4λ-1) of cell ``(rows, cols)`` on the perimeter of ``region``;
+        -1 where the cell is not on that region's perimeter (inside it or outside it). Vectorised,
+        arguments broadcast together; ``region`` must hold valid region ids."""
+        region, rows, cols = np.broadcast_arrays(np.asarray(region, dtype=np.int64),
+                                                 np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64))
+        u = rows - self._r0[region]
+        v = cols - self._c0[region]
+        inside = (u >= 0) & (u < self._h[region]) & (v >= 0) & (v < self._w[region])
+        k = self._bmaps[self._class[region], np.where(inside, u, 0), np.where(inside, v, 0)]
+        return np.where(inside, k, -1).astype(np.int64)
+
     def _region(self, i: int) -> Region:
         pat = self._patterns[self._class[i]]
         r0, c0 = int(self._r0[i]), int(self._c0[i])
