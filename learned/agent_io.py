@@ -3,7 +3,8 @@
 One file (``torch.save`` of plain containers and tensors, read back with ``weights_only=True``)
 holds all M agents of a run: the stacked weights, the resolved :class:`DQNConfig`, the reward
 config, the agents' seeds, which implementation trained them and the world they were trained on
-(name, shape, content hash).
+(name, shape, content hash). The network's input width follows from the reward config (3 for
+the entry RS reading's ``[x, y, j]`` observation, else 2) and is checked on loading.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from worldgen.errors import FileFormatError
 
 from .dqn.config import DQNConfig
 from .dqn.nets import Params, layer_sizes
+from .gridenv import observation_width
 
 FORMAT = "trapbench-grid-agents"
 #: 2: the position input is centred in (-1, 1) (version 1 weights expect (0, 1)).
@@ -84,12 +86,14 @@ def load_agents(path: str | Path) -> AgentBundle:
         shape = tuple(int(x) for x in world["shape"])
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(path, None, f"incomplete agents file: {exc}") from exc
-    sizes = layer_sizes(cfg.head, cfg.hidden)
+    width = observation_width(d.get("reward_config"))
+    sizes = layer_sizes(cfg.head, cfg.hidden, width)
     expect = []
     for a, b in zip(sizes[:-1], sizes[1:]):
         expect += [(a, b), (1, b)]
     got = [tuple(w.shape[1:]) for w in weights]
     if got != expect or len({w.shape[0] for w in weights}) != 1 or weights[0].shape[0] != len(seeds):
-        raise FileFormatError(path, None, f"weights {got} do not match the {cfg.head} head with hidden {cfg.hidden}")
+        raise FileFormatError(path, None, f"weights {got} do not match the {cfg.head} head with hidden {cfg.hidden} "
+                                          f"on {width}-wide observations")
     return AgentBundle(cfg, weights, seeds, str(world["name"]), shape, str(world["hash"]),  # type: ignore[arg-type]
                        d.get("reward_config"), str(d.get("implementation", "trapbench")))

@@ -3,6 +3,8 @@
 "Hot start" (paper §III-A): the agent already has a network for the world and plans by rolling
 out its greedy policy from the start — outcome ``reached``, ``crashed`` (an illegal move) or
 ``trapped`` (a revisited state, or the step cap); ``time_s`` is the wall time of that rollout.
+Under the entry RS reading (from the bundle's reward config) the rollout tracks the entry border
+on the planning world's segmentation, computed before the clock starts (world analysis).
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from worldgen.world import World
 
 from .agent_io import AgentBundle, load_agents
 from .dqn.trainer import greedy_policy
-from .gridenv import GridDynamics, greedy_rollout, position_table
+from .gridenv import grid_dynamics, greedy_rollout
 
 
 class GridAgentPlanner:
@@ -45,9 +47,10 @@ class GridAgentPlanner:
             raise WorldError(f"agent trained on a {b.world_shape[0]}x{b.world_shape[1]} world ({b.world_name!r}) "
                              f"cannot plan on the {world.shape[0]}x{world.shape[1]} world {world.name!r}")
         cap = budget.steps if budget.steps is not None else (b.config.step_cap or 2 * sum(world.shape))
+        dynamics = grid_dynamics(world, reward_config=b.reward_config)
         t0 = time.perf_counter()
-        policy = greedy_policy(self.params, b.config.head, torch.from_numpy(position_table(world.shape)))
-        roll = greedy_rollout(GridDynamics.from_world(world), policy, 1, int(cap))
+        policy = greedy_policy(self.params, b.config.head, torch.from_numpy(dynamics.observations()))
+        roll = greedy_rollout(dynamics, policy, 1, int(cap))
         elapsed = time.perf_counter() - t0
         outcome = roll.outcomes[0]
         if budget.time_s is not None and elapsed > budget.time_s:

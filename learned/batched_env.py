@@ -2,10 +2,12 @@
 
 Same dynamics, rewards, episode ends and step cap as :class:`learned.gridenv.GridNavEnv` (the
 tests check it transition for transition). All agents share one read-only world and reward table;
-each has its own position, step counter and episode counter. An agent whose episode ends is reset
-to the start inside the same :meth:`BatchedGridEnv.step` call, so agents whose episodes end at
-different times keep stepping in lockstep. The environment itself is deterministic (fixed start);
-the agents' randomness lives in their own streams (:mod:`learned.dqn.rng`).
+each has its own state (its cell, plus the entry border under the entry RS reading: a state id
+of :class:`learned.gridenv.GridDynamics`), step counter and episode counter. An agent whose
+episode ends is reset to the start inside the same :meth:`BatchedGridEnv.step` call, so agents
+whose episodes end at different times keep stepping in lockstep. The environment itself is
+deterministic (fixed start); the agents' randomness lives in their own streams
+(:mod:`learned.dqn.rng`).
 """
 from __future__ import annotations
 
@@ -17,18 +19,22 @@ import numpy as np
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .gridenv import CrashMode, env_setup
+from .gridenv import CrashMode, env_setup, transition_reward
 
 
 @dataclass
 class BatchStep:
     """One lockstep transition of every agent.
 
-    ``next_flat`` is the state each transition led to (for replay; before any reset), ``state``
-    the state each agent is in now (the start for agents just reset). ``terminated`` (goal or
-    crash-ends) is what stops bootstrapping; ``done`` = terminated or truncated.
+    ``next_state`` is the state id each transition led to (for replay; before any reset),
+    ``state`` the state id each agent is in now (the start for agents just reset);
+    ``prev_flat``/``next_flat`` are the cells of ``prev_state``/``next_state`` (state ids are the
+    cells under the Markov reading). ``terminated`` (goal or crash-ends) is what stops
+    bootstrapping; ``done`` = terminated or truncated.
     """
 
+    prev_state: np.ndarray
+    next_state: np.ndarray
     prev_flat: np.ndarray
     next_flat: np.ndarray
     reward: np.ndarray
@@ -53,14 +59,14 @@ class BatchedGridEnv:
         self.agents = int(agents)
         self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
         self.crash_mode: CrashMode = crash
-        self.state = np.full(self.agents, self.dynamics.start_flat, dtype=np.int64)
+        self.state = np.full(self.agents, self.dynamics.start_state, dtype=np.int64)
         self.t = np.zeros(self.agents, dtype=np.int64)
         self.ret = np.zeros(self.agents, dtype=np.float64)
         self.episodes = np.zeros(self.agents, dtype=np.int64)
 
     def reset(self) -> np.ndarray:
-        """Put every agent at the start; returns the (agents,) flat states."""
-        self.state[:] = self.dynamics.start_flat
+        """Put every agent at the start; returns the (agents,) state ids."""
+        self.state[:] = self.dynamics.start_state
         self.t[:] = 0
         self.ret[:] = 0.0
         self.episodes[:] = 0
@@ -76,10 +82,9 @@ class BatchedGridEnv:
 
     def step(self, actions: np.ndarray) -> BatchStep:
         """Apply one action per agent; agents whose episode ended are reset to the start."""
-        prev = self.state
-        nxt, crashed, reached = self.dynamics.step(prev, actions)
-        reward = np.asarray(self.reward.step_reward(prev, nxt, crashed, reached, crash_ends=self.crash_mode == "end"),
-                            dtype=np.float64).reshape(self.agents)
+        tr = self.dynamics.transition(self.state, actions)
+        reward = transition_reward(self.reward, tr, self.crash_mode == "end").reshape(self.agents)
+        crashed, reached = tr.crashed, tr.reached
         self.t += 1
         self.ret += reward
         terminated = reached | (crashed if self.crash_mode == "end" else np.zeros_like(crashed))
@@ -87,10 +92,10 @@ class BatchedGridEnv:
         done = terminated | truncated
         ep_ret = self.ret.copy()
         ep_steps = self.t.copy()
-        state = np.where(done, self.dynamics.start_flat, nxt)
+        state = np.where(done, self.dynamics.start_state, tr.next_state)
         self.state = state
         self.t[done] = 0
         self.ret[done] = 0.0
         self.episodes += done
-        return BatchStep(prev, nxt, reward, crashed, reached, terminated, truncated, done, state.copy(),
-                         ep_ret, ep_steps)
+        return BatchStep(tr.prev_state, tr.next_state, tr.prev_flat, tr.next_flat, reward, crashed, reached,
+                         terminated, truncated, done, state.copy(), ep_ret, ep_steps)

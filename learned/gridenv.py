@@ -6,24 +6,40 @@ cuts a corner (the grid's move rule) is a crash. The observation is the normalis
 ``[x, y] = [2 (col + 0.5) / W - 1, 2 (row + 0.5) / H - 1]`` (in (-1, 1)), the paper's DQN input.
 
 Rewards come from :mod:`learned.rewards` (``build_grid_reward(world, RewardConfig)``, traditional
-or cumulative, literal or potential reading, region segmentation none/hard/soft). Any object with
-the interface's vectorised ``step_reward(prev_flat, next_flat, crashed, reached, entry=None)`` can
-be passed instead (the tests do), where flat index = ``row * W + col``.
+or cumulative, literal or potential reading, region segmentation none/hard/soft, Markov or entry
+RS reading). Any object with the interface's vectorised ``step_reward(prev_flat, next_flat,
+crashed, reached)`` can be passed instead (the tests do), where flat index = ``row * W + col``.
+
+The ``entry`` RS reading (region segmentation with ``rs_reading="entry"``; DESIGN.md: "j is the
+border the agent entered the region through in this episode, then j is part of the
+observation"). The agent's region is :meth:`~worldgen.segmentation.Segmentation.region_of` of its
+cell (the unique owner of a cell on a shared row or column). When a move takes the agent from
+region A to a different region B, its entry border ``j`` becomes the border index of B holding
+the landing cell if that cell is on B's perimeter, else the one holding the cell it came from (a
+move changes row and column by at most one, so one of the two is on B's perimeter; checked when
+the table of moves is built). Within a region ``j`` stays; re-entering a region sets it anew (the
+most recent entry counts); a crashed move changes nothing; at the episode start there is no entry
+(``j = -1``, and the reward falls back to the Markov multiplier). The reward gets the global node
+``node_of[B, j]`` (``entry``/``prev_entry`` of ``step_reward``). So that the state stays Markov,
+the MDP state is a *state id* ``cell + H·W·(j + 1)`` and the observation ``[x, y, j_norm]`` with
+``j_norm = 2 (j + 0.5) / (4λ) - 1`` (``-1`` for no entry); under the Markov reading (or without
+RS) the state id is the flat cell and the observation ``[x, y]``, as before.
+:meth:`GridDynamics.observations` is the observation table indexed by state id.
 
 An episode ends (``terminated``) on reaching the goal or on a crash; with ``crash="refuse"`` a
 crash instead leaves the agent where it was, pays the crash reward and the episode goes on. The
 step cap ends an episode with ``truncated`` (the value of the last state is still bootstrapped).
 When a move crashes, the transition's next state is the state it started from.
 
-The dynamics (:class:`GridDynamics`) are vectorised over any number of agents and shared with
-:mod:`learned.batched_env` and the greedy evaluation rollout (:func:`greedy_rollout`), whose
-trap test is "the deterministic greedy policy revisits a state", so the same rule scores every
-grid agent.
+The dynamics (:class:`GridDynamics`, with the entry tracking) are vectorised over any number of
+agents and shared with :mod:`learned.batched_env` and the greedy evaluation rollout
+(:func:`greedy_rollout`), whose trap test is "the deterministic greedy policy revisits a state"
+(a state id), so the same rule scores every grid agent.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from dataclasses import asdict, dataclass, is_dataclass
+from typing import TYPE_CHECKING, Any, Callable, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -33,6 +49,9 @@ from worldgen.errors import ParameterError
 from worldgen.grid import MOVES
 from worldgen.planning import Outcome
 from worldgen.world import World
+
+if TYPE_CHECKING:
+    from worldgen.segmentation import Segmentation
 
 ENV_ID = "trapbench/GridNav-v0"
 
@@ -57,18 +76,85 @@ def default_step_cap(world: World) -> int:
     return 2 * (h + w)
 
 
+def position_table(shape: tuple[int, int]) -> np.ndarray:
+    """(H·W, 2) float32 table of normalised positions ``[x, y]`` in (−1, 1), indexed by flat cell.
+
+    Centred (``2 (col + 0.5) / W − 1``) rather than in (0, 1): with ReLU layers initialised
+    around the origin, centred inputs make neighbouring cells far easier to tell apart, and
+    the Q fit to the value-iteration optimum on exhaustive data converges instead of drifting
+    (docs/dqn.md, "Why it did not learn")."""
+    h, w = shape
+    rows, cols = np.divmod(np.arange(h * w), w)
+    return np.column_stack([2.0 * (cols + 0.5) / w - 1.0, 2.0 * (rows + 0.5) / h - 1.0]).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class EntryTracking:
+    """The entry border of the ``entry`` RS reading as tables over cells and moves (module docstring).
+
+    ``moves[cell, a]`` is the local entry border after move ``a`` from ``cell`` when that move
+    (if legal) enters another region, else -1 (the entry stays); ``node[state]`` the global
+    border-part node of the entry of each state id (-1: no entry yet). Built once per world.
+    """
+
+    borders: int           # 4λ, borders per region
+    moves: np.ndarray      # (cells, 8) int64
+    node: np.ndarray       # (cells · (borders + 1),) int64
+
+    @classmethod
+    def from_segmentation(cls, seg: Segmentation) -> EntryTracking:
+        """Tables of a :class:`worldgen.segmentation.Segmentation` (geometry only, no goal needed)."""
+        h, w = seg.shape
+        n = h * w
+        owner = seg.owner_map().reshape(-1)
+        r, c = np.divmod(np.arange(n), w)
+        nr, nc = r[:, None] + MOVE_ARRAY[None, :, 0], c[:, None] + MOVE_ARRAY[None, :, 1]
+        inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+        dest = np.clip(nr, 0, h - 1) * w + np.clip(nc, 0, w - 1)
+        region = owner[dest]
+        changes = inside & (region != owner[:, None])
+        k_land = seg.border_index(region, nr, nc)
+        k_from = seg.border_index(region, r[:, None], c[:, None])
+        k = np.where(k_land >= 0, k_land, k_from)
+        if (k[changes] < 0).any():
+            raise RuntimeError("entry tracking: a move into another region touches none of its borders "
+                               "(segmentation geometry broken)")
+        borders = int(seg.node_of.shape[1])
+        j = np.repeat(np.arange(-1, borders), n)
+        cell = np.tile(np.arange(n), borders + 1)
+        node = np.where(j >= 0, seg.node_of[owner[cell], np.maximum(j, 0)], -1)
+        return cls(borders, np.where(changes, k, -1).astype(np.int64), node.astype(np.int64))
+
+
+@dataclass
+class Transition:
+    """One vectorised step: state ids and flat cells before and after, the move's result, and the
+    global entry nodes in force before and after (None under the Markov reading)."""
+
+    prev_state: np.ndarray
+    next_state: np.ndarray
+    prev_flat: np.ndarray
+    next_flat: np.ndarray
+    crashed: np.ndarray
+    reached: np.ndarray
+    prev_entry: np.ndarray | None = None
+    entry: np.ndarray | None = None
+
+
 @dataclass(frozen=True)
 class GridDynamics:
-    """The grid's move rule on flat cell indices, vectorised over agents."""
+    """The grid's move rule on flat cell indices, vectorised over agents; with ``entry`` the MDP
+    state is the state id ``cell + H·W·(j + 1)`` of the entry RS reading (module docstring)."""
 
     occ: np.ndarray
     start_flat: int
     goal_flat: int
+    entry: EntryTracking | None = None
 
     @classmethod
-    def from_world(cls, world: World) -> "GridDynamics":
+    def from_world(cls, world: World, entry: EntryTracking | None = None) -> "GridDynamics":
         w = world.shape[1]
-        return cls(world.occ, world.start[0] * w + world.start[1], world.goal[0] * w + world.goal[1])
+        return cls(world.occ, world.start[0] * w + world.start[1], world.goal[0] * w + world.goal[1], entry)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -77,6 +163,35 @@ class GridDynamics:
     @property
     def num_cells(self) -> int:
         return int(self.occ.size)
+
+    @property
+    def num_states(self) -> int:
+        """Number of state ids: the cells, times 4λ + 1 entry values under the entry reading."""
+        return self.num_cells * (1 if self.entry is None else self.entry.borders + 1)
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation width: 2 (``[x, y]``), 3 with the entry border (``[x, y, j_norm]``)."""
+        return 2 if self.entry is None else 3
+
+    @property
+    def start_state(self) -> int:
+        """State id at the episode start (no entry yet, so the start cell's flat index)."""
+        return self.start_flat
+
+    def cells(self, states: np.ndarray) -> np.ndarray:
+        """Flat cells of state ids."""
+        states = np.asarray(states, dtype=np.int64)
+        return states if self.entry is None else states % self.num_cells
+
+    def observations(self) -> np.ndarray:
+        """(num_states, obs_dim) float32 observation table indexed by state id (module docstring)."""
+        pos = position_table(self.shape)
+        if self.entry is None:
+            return pos
+        nb = self.entry.borders
+        jn = np.concatenate([[-1.0], 2.0 * (np.arange(nb) + 0.5) / nb - 1.0])
+        return np.column_stack([np.tile(pos, (nb + 1, 1)), np.repeat(jn, self.num_cells)]).astype(np.float32)
 
     def step(self, flat: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply ``actions`` (ints in 0..7) at cells ``flat``.
@@ -100,26 +215,73 @@ class GridDynamics:
         nxt = np.where(crashed, flat, nrc * w + ncc)
         return nxt, crashed, nxt == self.goal_flat
 
+    def transition(self, states: np.ndarray, actions: np.ndarray) -> Transition:
+        """Apply ``actions`` at state ids ``states``: the move, then the entry update (vectorised)."""
+        states = np.asarray(states, dtype=np.int64)
+        flat = self.cells(states)
+        nxt, crashed, reached = self.step(flat, actions)
+        if self.entry is None:
+            return Transition(states, nxt, flat, nxt, crashed, reached)
+        n = self.num_cells
+        entered = self.entry.moves[flat, np.asarray(actions, dtype=np.int64)]
+        j = np.where(crashed | (entered < 0), states // n - 1, entered)
+        nstate = nxt + n * (j + 1)
+        node = self.entry.node
+        return Transition(states, nstate, flat, nxt, crashed, reached, node[states], node[nstate])
 
-def position_table(shape: tuple[int, int]) -> np.ndarray:
-    """(H·W, 2) float32 table of normalised positions ``[x, y]`` in (−1, 1), indexed by flat cell.
 
-    Centred (``2 (col + 0.5) / W − 1``) rather than in (0, 1): with ReLU layers initialised
-    around the origin, centred inputs make neighbouring cells far easier to tell apart, and
-    the Q fit to the value-iteration optimum on exhaustive data converges instead of drifting
-    (docs/dqn.md, "Why it did not learn")."""
-    h, w = shape
-    rows, cols = np.divmod(np.arange(h * w), w)
-    return np.column_stack([2.0 * (cols + 0.5) / w - 1.0, 2.0 * (rows + 0.5) / h - 1.0]).astype(np.float32)
+def uses_entry_reading(reward_config: Any) -> bool:
+    """Whether a reward config (RewardConfig, its dict, or None) asks for the entry RS reading
+    (region segmentation on and ``rs_reading="entry"``; without RS the reading has no effect)."""
+    if reward_config is None:
+        return False
+    get = reward_config.get if isinstance(reward_config, dict) else (lambda k, d: getattr(reward_config, k, d))
+    return get("rs", "none") != "none" and get("rs_reading", "markov") == "entry"
+
+
+def observation_width(reward_config: Any) -> int:
+    """Observation width of the grid env under a reward config: 3 for the entry reading, else 2."""
+    return 3 if uses_entry_reading(reward_config) else 2
+
+
+def grid_dynamics(world: World, reward: Any = None, reward_config: Any = None) -> GridDynamics:
+    """The dynamics of ``world``'s grid MDP, tracking the entry border when the reward (a
+    :class:`learned.rewards.GridReward` with an entry multiplier) or else ``reward_config`` (a
+    RewardConfig or its dict) uses the entry RS reading."""
+    seg = None
+    if reward is not None:
+        em = getattr(reward, "entry", None)
+        seg = None if em is None else em.seg
+    elif uses_entry_reading(reward_config):
+        from learned.rewards import RewardConfig
+        from worldgen.segmentation import segment
+
+        cfg = reward_config if isinstance(reward_config, RewardConfig) else RewardConfig(**reward_config)
+        seg = segment(world.occ, cfg.segmentation)
+    return GridDynamics.from_world(world, None if seg is None else EntryTracking.from_segmentation(seg))
+
+
+def reward_config_dict(reward_config: Any, reward: Any = None) -> dict[str, Any] | None:
+    """The reward config as a plain dict for results and agent files: ``reward_config`` (a
+    dataclass or mapping), else the config of a built ``reward`` (a GridReward's ``cfg``), else
+    None. Agent files need it to rebuild the observation (entry RS reading) when planning."""
+    rc = reward_config if reward_config is not None else getattr(reward, "cfg", None)
+    if rc is None:
+        return None
+    return asdict(rc) if is_dataclass(rc) else dict(rc)
+
+
+def transition_reward(reward: Any, tr: Transition, crash_ends: bool) -> np.ndarray:
+    """``reward.step_reward`` of a transition (float64), given the entry nodes under the entry reading."""
+    kw = {} if tr.entry is None else {"entry": tr.entry, "prev_entry": tr.prev_entry}
+    return np.asarray(reward.step_reward(tr.prev_flat, tr.next_flat, tr.crashed, tr.reached,
+                                         crash_ends=crash_ends, **kw), dtype=np.float64)
 
 
 def make_grid_reward(world: World, config: Any) -> Any:
     """``learned.rewards.build_grid_reward(world, config)`` (imported here so the env module loads alone)."""
     from learned.rewards import build_grid_reward
 
-    if getattr(config, "rs", "none") != "none" and getattr(config, "rs_reading", "markov") == "entry":
-        raise ParameterError("the grid environment implements the Markov RS reading only; "
-                             "the 'entry' reading (entry border part in the observation) is not available")
     return build_grid_reward(world, config)
 
 
@@ -127,7 +289,8 @@ def env_setup(world: World, reward: Any, reward_config: Any, step_cap: int | Non
               crash: str) -> tuple[Any, GridDynamics, int]:
     """Validate the settings shared by the single and batched envs; (reward, dynamics, step cap).
 
-    ``reward`` None builds it from ``reward_config`` (None = ``RewardConfig()`` defaults).
+    ``reward`` None builds it from ``reward_config`` (None = ``RewardConfig()`` defaults). The
+    dynamics track the entry border when the reward uses the entry RS reading.
     """
     if crash not in ("end", "refuse"):
         raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
@@ -140,7 +303,7 @@ def env_setup(world: World, reward: Any, reward_config: Any, step_cap: int | Non
             reward_config = RewardConfig()
         reward = make_grid_reward(world, reward_config)
     cap = default_step_cap(world) if step_cap is None else int(step_cap)
-    return reward, GridDynamics.from_world(world), cap
+    return reward, grid_dynamics(world, reward), cap
 
 
 class GridNavEnv(gym.Env):
@@ -148,7 +311,8 @@ class GridNavEnv(gym.Env):
 
     ``world`` is a :class:`World` or a registered world name; ``reward`` an object with
     ``step_reward`` or None to build it from ``reward_config`` (a ``learned.rewards.RewardConfig``;
-    None = that class's defaults).
+    None = that class's defaults). The observation is ``[x, y]``, or ``[x, y, j_norm]`` under the
+    entry RS reading; ``info`` has the ``cell``, the ``state`` id and the ``steps`` taken.
     """
 
     metadata = {"render_modes": []}
@@ -162,22 +326,23 @@ class GridNavEnv(gym.Env):
         self.world = world
         self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
         self.crash_mode: CrashMode = crash
-        self._pos = position_table(world.shape)
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._obs_table = self.dynamics.observations()
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(self.dynamics.obs_dim,), dtype=np.float32)
         self.action_space = spaces.Discrete(8)
-        self._flat = self.dynamics.start_flat
+        self._state = self.dynamics.start_state
         self._t = 0
 
     def _obs(self) -> np.ndarray:
-        return self._pos[self._flat].copy()
+        return self._obs_table[self._state].copy()
 
     def _info(self, **extra: Any) -> dict[str, Any]:
         w = self.world.shape[1]
-        return {"cell": divmod(int(self._flat), w), "steps": self._t, **extra}
+        flat = int(self.dynamics.cells(np.array(self._state)))
+        return {"cell": divmod(flat, w), "state": int(self._state), "steps": self._t, **extra}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        self._flat = self.dynamics.start_flat
+        self._state = self.dynamics.start_state
         self._t = 0
         return self._obs(), self._info()
 
@@ -185,16 +350,14 @@ class GridNavEnv(gym.Env):
         a = int(action)
         if not 0 <= a < 8:
             raise ParameterError(f"action must be in 0..7, got {action!r}")
-        prev = self._flat
-        nxt, crashed, reached = self.dynamics.step(np.array([prev]), np.array([a]))
-        r = float(np.asarray(self.reward.step_reward(np.array([prev]), nxt, crashed, reached,
-                                                     crash_ends=self.crash_mode == "end")).reshape(-1)[0])
-        self._flat = int(nxt[0])
+        tr = self.dynamics.transition(np.array([self._state]), np.array([a]))
+        r = float(transition_reward(self.reward, tr, self.crash_mode == "end").reshape(-1)[0])
+        self._state = int(tr.next_state[0])
         self._t += 1
-        crash = bool(crashed[0])
-        terminated = bool(reached[0]) or (crash and self.crash_mode == "end")
+        crash, reached = bool(tr.crashed[0]), bool(tr.reached[0])
+        terminated = reached or (crash and self.crash_mode == "end")
         truncated = not terminated and self._t >= self.step_cap
-        return self._obs(), r, terminated, truncated, self._info(crashed=crash, reached=bool(reached[0]))
+        return self._obs(), r, terminated, truncated, self._info(crashed=crash, reached=reached)
 
 
 @dataclass
@@ -209,18 +372,18 @@ def greedy_rollout(dynamics: GridDynamics, policy: Callable[[np.ndarray], np.nda
                    max_steps: int) -> RolloutResult:
     """Roll out ``agents`` deterministic policies from the start at once.
 
-    ``policy(flat)`` maps an (agents,) array of flat cells to an (agents,) array of actions (agent
-    k's action at ``flat[k]``; finished agents' entries are ignored). Outcome: ``reached`` on
-    arriving at the goal, ``crashed`` on an illegal move, ``trapped`` when a state is revisited (a
-    deterministic policy then loops forever) or after ``max_steps`` moves.
+    ``policy(states)`` maps an (agents,) array of state ids (the flat cells under the Markov
+    reading) to an (agents,) array of actions (agent k's action at ``states[k]``; finished agents'
+    entries are ignored). Outcome: ``reached`` on arriving at the goal, ``crashed`` on an illegal
+    move, ``trapped`` when a state is revisited (a deterministic policy then loops forever) or
+    after ``max_steps`` moves.
     """
-    n = dynamics.num_cells
     w = dynamics.shape[1]
-    flat = np.full(agents, dynamics.start_flat, dtype=np.int64)
-    visited = np.zeros((agents, n), dtype=bool)
-    visited[:, dynamics.start_flat] = True
+    state = np.full(agents, dynamics.start_state, dtype=np.int64)
+    visited = np.zeros((agents, dynamics.num_states), dtype=bool)
+    visited[:, dynamics.start_state] = True
     outcome = np.full(agents, -1, dtype=np.int8)  # -1 running, 0 reached, 1 trapped, 2 crashed
-    history = [flat.copy()]
+    history = [state.copy()]
     lengths = np.ones(agents, dtype=np.int64)
     rows = np.arange(agents)
     if dynamics.start_flat == dynamics.goal_flat:
@@ -229,19 +392,20 @@ def greedy_rollout(dynamics: GridDynamics, policy: Callable[[np.ndarray], np.nda
         live = outcome < 0
         if not live.any():
             break
-        act = np.asarray(policy(flat), dtype=np.int64)
-        nxt, crashed, reached = dynamics.step(flat, act)
+        act = np.asarray(policy(state), dtype=np.int64)
+        tr = dynamics.transition(state, act)
+        nxt, crashed, reached = tr.next_state, tr.crashed, tr.reached
         revisit = visited[rows, nxt] & ~crashed & ~reached
         outcome[live & crashed] = 2
         outcome[live & reached] = 0
         outcome[live & revisit] = 1
         moved = live & ~crashed
-        flat = np.where(moved, nxt, flat)
-        visited[rows[moved], flat[moved]] = True
+        state = np.where(moved, nxt, state)
+        visited[rows[moved], state[moved]] = True
         lengths += moved
-        history.append(flat.copy())
+        history.append(state.copy())
     outcome[outcome < 0] = 1
-    hist = np.stack(history, axis=1)
+    hist = dynamics.cells(np.stack(history, axis=1))
     names = {0: Outcome.REACHED, 1: Outcome.TRAPPED, 2: Outcome.CRASHED}
     paths = []
     for k in range(agents):

@@ -11,14 +11,15 @@ agent's seed. Each agent is one SB3 model; :func:`train_sb3_agents` runs them in
 processes (one per core), which is how the benchmark compares throughput.
 
 The trained Q network is converted to trapbench's stacked weight format, so SB3 agents are
-evaluated, saved and planned with exactly like trapbench agents.
+evaluated, saved and planned with exactly like trapbench agents. Under the entry RS reading the
+env's observation is ``[x, y, j]`` and SB3's network has 3 inputs, like trapbench's action-out head.
 """
 from __future__ import annotations
 
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -31,7 +32,7 @@ from .dqn.config import DQNConfig
 from .dqn.metrics import episodes_to_converge
 from .dqn.nets import Params
 from .dqn.trainer import TrainResult, evaluate_greedy
-from .gridenv import GridNavEnv
+from .gridenv import GridNavEnv, grid_dynamics, reward_config_dict
 
 
 @dataclass
@@ -150,11 +151,11 @@ def train_sb3_agents(world: World, config: DQNConfig, seeds: Sequence[int], rewa
     wall = time.perf_counter() - t0
     params = [torch.stack([r.params[i] for r in runs]) for i in range(len(runs[0].params))]
     success = np.stack([r.success for r in runs])
-    rc = reward_config
+    dynamics = grid_dynamics(world, reward, reward_config)
     return TrainResult(
         world, cfg, [int(s) for s in seeds], params, np.stack([r.returns for r in runs]), success,
         np.stack([r.crashed for r in runs]), np.stack([r.steps for r in runs]), np.stack([r.epsilon for r in runs]),
         np.zeros((0, len(runs)), np.float32), episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold),
-        evaluate_greedy(world, params, cfg.head, cfg.step_cap), sum(r.agent_steps for r in runs), 0, wall,
-        None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc)), extra={"implementation": "stable-baselines3", "jobs": jobs,
+        evaluate_greedy(world, params, cfg.head, cfg.step_cap, dynamics), sum(r.agent_steps for r in runs), 0, wall,
+        reward_config_dict(reward_config, reward), extra={"implementation": "stable-baselines3", "jobs": jobs,
                                          "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]})

@@ -47,31 +47,28 @@ class RefQ(nn.Module):
 def ref_q_all(net: RefQ, head: str, pos: torch.Tensor) -> torch.Tensor:
     if head == "action-out":
         return net(pos)
-    k = pos.shape[0]
-    x = torch.cat([pos[:, None, :].expand(k, 8, 2), torch.from_numpy(MOVE_DXDY).expand(k, 8, 2)], -1)
-    return net(x.reshape(k * 8, 4)).reshape(k, 8)
+    k, d = pos.shape
+    x = torch.cat([pos[:, None, :].expand(k, 8, d), torch.from_numpy(MOVE_DXDY).expand(k, 8, 2)], -1)
+    return net(x.reshape(k * 8, d + 2)).reshape(k, 8)
 
 
 def reference_train(world: World, cfg: DQNConfig, seed: int, reward) -> tuple[list[float], RefQ]:
     """Straightforward single-agent DQN / Double DQN following the documented order and draws."""
     env = GridNavEnv(world, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash)
-    W = world.shape[1]
     explore = AgentStreams(np.array([seed]), EXPLORE)
     sample = AgentStreams(np.array([seed]), SAMPLE)
-    online = RefQ(layer_sizes(cfg.head, cfg.hidden), seed)
+    online = RefQ(layer_sizes(cfg.head, cfg.hidden, env.observation_space.shape[0]), seed)
     target = copy.deepcopy(online)
     opt = torch.optim.Adam(online.parameters(), lr=cfg.lr, betas=cfg.adam_betas, eps=cfg.adam_eps)
     buf: list[tuple] = []
     pos_next = 0
     losses: list[float] = []
     updates = 0
-    flat_of = lambda cell: cell[0] * W + cell[1]  # noqa: E731
-    from learned.gridenv import position_table
-    pos = torch.from_numpy(position_table(world.shape))
+    pos = torch.from_numpy(env.dynamics.observations())   # observation of each state id (the cell, Markov)
     for ep in range(cfg.episodes):
         eps = float(cfg.epsilon(ep))
         obs, info = env.reset()
-        s = flat_of(info["cell"])
+        s = info["state"]
         while True:
             u = explore.uniform(2)[0]
             if u[0] < eps:
@@ -80,7 +77,7 @@ def reference_train(world: World, cfg: DQNConfig, seed: int, reward) -> tuple[li
                 with torch.no_grad():
                     a = int(ref_q_all(online, cfg.head, torch.from_numpy(obs)[None])[0].argmax())
             obs, r, term, trunc, info = env.step(a)
-            s2 = flat_of(info["cell"])
+            s2 = info["state"]
             tr = (s, a, np.float32(r), s2, term)
             if len(buf) < cfg.capacity:
                 buf.append(tr)
@@ -124,9 +121,24 @@ def tiny_config(**kw) -> DQNConfig:
 def test_batched_matches_plain_single_agent(algo, head, crash):
     w = small_world()
     cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=20, hidden=(16, 16))
-    seed = 12345
-    res = BatchedDQNTrainer(w, cfg, [seed], reward=TableReward(w)).run()
-    ref_losses, ref_net = reference_train(w, res.config, seed, TableReward(w))
+    assert_matches_plain(w, cfg, 12345, TableReward)
+
+
+@pytest.mark.parametrize("algo,head,crash", [("dqn", "action-in", "end"), ("ddqn", "action-out", "refuse")])
+def test_batched_matches_plain_single_agent_under_entry_reading(algo, head, crash):
+    """The entry RS reading: states are (cell, entry border) ids and the input is [x, y, j]."""
+    from learned.rewards import RewardConfig, build_grid_reward
+
+    w = small_world()
+    rc = RewardConfig(rs="soft", reading="potential", rs_reading="entry", region=3, parts=2)
+    cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=20, hidden=(16, 16))
+    assert_matches_plain(w, cfg, 54321, lambda world: build_grid_reward(world, rc))
+
+
+def assert_matches_plain(w: World, cfg: DQNConfig, seed: int, make_reward) -> None:
+    """The batched trainer with one agent equals :func:`reference_train`: losses and weights."""
+    res = BatchedDQNTrainer(w, cfg, [seed], reward=make_reward(w)).run()
+    ref_losses, ref_net = reference_train(w, res.config, seed, make_reward(w))
     assert len(ref_losses) == res.losses.shape[0] > 40
     np.testing.assert_allclose(res.losses[:, 0], ref_losses, rtol=1e-4, atol=1e-7)
     for i, layer in enumerate(ref_net.layers):

@@ -6,8 +6,9 @@ pass is a chain of ``torch.baddbmm``, the TD gradient a hand-written backward pa
 agent's gradient is its own, and Adam is elementwise (all agents update at every step, so they
 share its step count; agents that finish leave the stacked tensors, see the trainer).
 
-Heads: ``action-out`` maps [x, y] to 8 Q values; ``action-in`` (the paper's) maps
-[x, y, dx, dy] to one Q value, evaluated for the 8 unit steps to get all Q values.
+Heads: ``action-out`` maps the observation [x, y] to 8 Q values; ``action-in`` (the paper's) maps
+[x, y, dx, dy] to one Q value, evaluated for the 8 unit steps to get all Q values. Under the entry
+RS reading the observation is [x, y, j] (``obs_dim`` 3): 3 inputs (action-out) or 5 (action-in).
 """
 from __future__ import annotations
 
@@ -21,9 +22,9 @@ from learned.gridenv import MOVE_DXDY
 Params = list[torch.Tensor]  # [W0, b0, W1, b1, ...]
 
 
-def layer_sizes(head: str, hidden: Sequence[int]) -> list[int]:
-    """Input, hidden and output widths of a head."""
-    return ([4] if head == "action-in" else [2]) + list(hidden) + ([1] if head == "action-in" else [8])
+def layer_sizes(head: str, hidden: Sequence[int], obs_dim: int = 2) -> list[int]:
+    """Input, hidden and output widths of a head on observations of width ``obs_dim``."""
+    return ([obs_dim + 2] if head == "action-in" else [obs_dim]) + list(hidden) + ([1] if head == "action-in" else [8])
 
 
 def init_agent_params(seed: int, sizes: Sequence[int]) -> Params:
@@ -59,8 +60,8 @@ _DXDY = torch.from_numpy(MOVE_DXDY)
 
 
 def head_input(head: str, pos: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """Network input for Q(s, a) of the taken actions: pos (M, K, 2) (action-out) or
-    [pos, dx, dy] (M, K, 4) (action-in)."""
+    """Network input for Q(s, a) of the taken actions: the observations pos (M, K, d) (action-out)
+    or [pos, dx, dy] (M, K, d + 2) (action-in)."""
     return pos if head == "action-out" else torch.cat([pos, _DXDY[actions]], dim=-1)
 
 
@@ -108,16 +109,16 @@ def td_grads(params: Params, head: str, x: torch.Tensor, actions: torch.Tensor, 
 
 
 def q_all(params: Params, head: str, pos: torch.Tensor) -> torch.Tensor:
-    """Q values of the 8 actions at positions pos (M, K, 2) -> (M, K, 8)."""
+    """Q values of the 8 actions at observations pos (M, K, d) -> (M, K, 8)."""
     if head == "action-out":
         return mlp(params, pos)
-    m, k, _ = pos.shape
-    x = torch.cat([pos[:, :, None, :].expand(m, k, 8, 2), _DXDY.expand(m, k, 8, 2)], dim=-1)
-    return mlp(params, x.reshape(m, k * 8, 4)).reshape(m, k, 8)
+    m, k, d = pos.shape
+    x = torch.cat([pos[:, :, None, :].expand(m, k, 8, d), _DXDY.expand(m, k, 8, 2)], dim=-1)
+    return mlp(params, x.reshape(m, k * 8, d + 2)).reshape(m, k, 8)
 
 
 def q_taken(params: Params, head: str, pos: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """Q(s, a) for the taken actions: pos (M, K, 2), actions (M, K) int64 -> (M, K)."""
+    """Q(s, a) for the taken actions: observations pos (M, K, d), actions (M, K) int64 -> (M, K)."""
     if head == "action-out":
         return mlp(params, pos).gather(2, actions[:, :, None])[:, :, 0]
     x = torch.cat([pos, _DXDY[actions]], dim=-1)

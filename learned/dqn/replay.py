@@ -3,9 +3,10 @@
 All M agents step together, so each writes exactly one transition per step and all memories hold
 the same number of transitions; agent k's memory is row k. Storage starts small and doubles up to
 the capacity (then it is a ring: the oldest transition is overwritten), so a capacity of
-N × 100000 costs only what is actually stored. Compact dtypes: states as uint16 flat cell indices
-(int32 on maps of more than 65535 cells), actions and terminal flags uint8, rewards float32 —
-10 bytes per transition on maps up to 65535 cells.
+N × 100000 costs only what is actually stored. Compact dtypes: states as uint16 state ids (the
+flat cells, or cell and entry border under the entry RS reading; int32 when there are more than
+65536 state ids), actions and terminal flags uint8, rewards float32 — 10 bytes per transition
+while the state ids fit in uint16.
 """
 from __future__ import annotations
 
@@ -15,10 +16,10 @@ import numpy as np
 class StackedReplay:
     """M replay memories of equal fill, row k = agent k."""
 
-    def __init__(self, agents: int, capacity: int, num_cells: int, initial: int = 1024) -> None:
+    def __init__(self, agents: int, capacity: int, num_states: int, initial: int = 1024) -> None:
         self.agents = int(agents)
         self.capacity = int(capacity)
-        self.state_dtype = np.uint16 if num_cells <= np.iinfo(np.uint16).max + 1 else np.int32
+        self.state_dtype = np.uint16 if num_states <= np.iinfo(np.uint16).max + 1 else np.int32
         self.size = 0   # transitions stored per agent
         self.pos = 0    # next column to write
         alloc = min(self.capacity, int(initial))

@@ -23,11 +23,15 @@ tests/test_dqn.py follows the same order and random draws and matches update for
 
 Crashed, goal and step-cap ends reset the agent to the start; only goal and crash ends are
 terminal (a step-cap end still bootstraps).
+
+States are the env's state ids (:class:`learned.gridenv.GridDynamics`: the flat cell, or cell and
+entry border under the entry RS reading); replay, the target Q table and the observation table
+(``[x, y]`` or ``[x, y, j]``, the network input) are indexed by them.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -38,7 +42,7 @@ from worldgen.planning import Outcome
 from worldgen.world import World
 
 from learned.batched_env import BatchedGridEnv
-from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, position_table
+from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
 
 from .config import DQNConfig
 from .metrics import episodes_to_converge
@@ -47,7 +51,7 @@ from .replay import StackedReplay
 from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
 
 
-#: Largest per-run table of target Q values (M × cells × 8 float32) kept instead of target passes.
+#: Largest per-run table of target Q values (M × states × 8 float32) kept instead of target passes.
 TARGET_TABLE_BYTES = 256 * 2**20
 
 
@@ -100,22 +104,27 @@ class TrainResult:
         return out
 
 
-def greedy_policy(params: Params, head: str, pos_table: torch.Tensor) -> Callable[[np.ndarray], np.ndarray]:
-    """The stacked agents' greedy policy on flat cells: (M,) cells -> (M,) actions."""
+def greedy_policy(params: Params, head: str, obs_table: torch.Tensor) -> Callable[[np.ndarray], np.ndarray]:
+    """The stacked agents' greedy policy on state ids: (M,) states -> (M,) actions (``obs_table``
+    is the observation of each state id, :meth:`GridDynamics.observations`)."""
 
-    def act(flat: np.ndarray) -> np.ndarray:
+    def act(states: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            q = q_all(params, head, pos_table[torch.from_numpy(np.asarray(flat, dtype=np.int64))][:, None, :])
+            q = q_all(params, head, obs_table[torch.from_numpy(np.asarray(states, dtype=np.int64))][:, None, :])
         return q[:, 0, :].argmax(-1).numpy()
 
     return act
 
 
-def evaluate_greedy(world: World, params: Params, head: str, max_steps: int) -> RolloutResult:
-    """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed)."""
-    pos = torch.from_numpy(position_table(world.shape))
-    return greedy_rollout(GridDynamics.from_world(world), greedy_policy(params, head, pos),
-                          params[0].shape[0], max_steps)
+def evaluate_greedy(world: World, params: Params, head: str, max_steps: int,
+                    dynamics: GridDynamics | None = None) -> RolloutResult:
+    """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed).
+
+    ``dynamics`` are the MDP the agents were trained on (:func:`learned.gridenv.grid_dynamics`;
+    needed for the entry RS reading); None = the Markov dynamics of ``world``."""
+    dyn = GridDynamics.from_world(world) if dynamics is None else dynamics
+    obs = torch.from_numpy(dyn.observations())
+    return greedy_rollout(dyn, greedy_policy(params, head, obs), params[0].shape[0], max_steps)
 
 
 def clip_per_agent(params: Params, max_norm: float) -> None:
@@ -144,37 +153,53 @@ class BatchedDQNTrainer:
         self.reward_config = reward_config
         self.env = BatchedGridEnv(world, self.m, reward=reward, reward_config=reward_config,
                                   step_cap=self.cfg.step_cap, crash=self.cfg.crash)
-        sizes = layer_sizes(self.cfg.head, self.cfg.hidden)
+        dyn = self.env.dynamics
+        sizes = layer_sizes(self.cfg.head, self.cfg.hidden, dyn.obs_dim)
         self.online = stack_params([init_agent_params(init_seed(s), sizes) for s in self.seeds])
         for p in self.online:
             p.requires_grad_(True)
         self.target = [p.detach().clone() for p in self.online]
         self.opt = make_optimizer(self.online, self.cfg.lr, self.cfg.adam_betas, self.cfg.adam_eps)
-        self.replay = StackedReplay(self.m, self.cfg.capacity, self.env.dynamics.num_cells)
+        self.replay = StackedReplay(self.m, self.cfg.capacity, dyn.num_states)
         seeds_arr = np.array(self.seeds, dtype=np.uint64)
         self.explore = AgentStreams(seeds_arr, EXPLORE)
         self.sample = AgentStreams(seeds_arr, SAMPLE)
-        self.pos = torch.from_numpy(position_table(world.shape))
+        self.pos = torch.from_numpy(dyn.observations())
         self.updates = 0
-        # The target network is constant between copies, so its Q values at every cell are
+        # The target network is constant between copies, so its Q values at every state are
         # computed once per copy and looked up (when the table is small), instead of a forward
-        # pass over every mini-batch.
-        self.use_table = self.m * self.env.dynamics.num_cells * 8 * 4 <= TARGET_TABLE_BYTES
+        # pass over every mini-batch. Under the entry reading most of the H·W·(4λ + 1) state ids
+        # are never visited (a quarter of them after 30 episodes of 100 agents on fig13), so
+        # there a row is computed when a mini-batch first needs it after a copy (``_fresh``).
+        self.use_table = self.m * dyn.num_states * 8 * 4 <= TARGET_TABLE_BYTES
         self.target_q: torch.Tensor | None = None
+        self._fresh: np.ndarray | None = None
+        if self.use_table and dyn.entry is not None:
+            self.target_q = torch.zeros(self.m, dyn.num_states, 8)
+            self._fresh = np.zeros(dyn.num_states, dtype=bool)
         self._refresh_target()
 
     def _refresh_target(self) -> None:
         with torch.no_grad():
             for t, p in zip(self.target, self.online):
                 t.copy_(p)
-            if self.use_table:
+            if self._fresh is not None:
+                self._fresh[:] = False
+            elif self.use_table:
                 self.target_q = q_all(self.target, self.cfg.head, self.pos.expand(self.m, -1, -1))
 
     def _target_values(self, s2: np.ndarray, pos_s2: torch.Tensor) -> torch.Tensor:
         """Q⁻(s', ·) for the mini-batch: (M, B, 8)."""
         if self.target_q is not None:
-            idx = torch.from_numpy(s2.astype(np.int64))
-            return self.target_q.gather(1, idx[:, :, None].expand(-1, -1, 8))
+            idx = s2.astype(np.int64)
+            if self._fresh is not None:
+                need = np.unique(idx[~self._fresh[idx]])
+                if need.size:
+                    rows = torch.from_numpy(need)
+                    self.target_q[:, rows] = q_all(self.target, self.cfg.head, self.pos[rows].expand(self.m, -1, -1))
+                    self._fresh[need] = True
+            t = torch.from_numpy(idx)
+            return self.target_q.gather(1, t[:, :, None].expand(-1, -1, 8))
         return q_all(self.target, self.cfg.head, pos_s2)
 
     def _update(self) -> np.ndarray:
@@ -265,7 +290,7 @@ class BatchedDQNTrainer:
             greedy = q[:, 0, :].argmax(-1).numpy()
             act = np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
             st = self.env.step(act)
-            self.replay.add(st.prev_flat, act, st.reward, st.next_flat, st.terminated)
+            self.replay.add(st.prev_state, act, st.reward, st.next_state, st.terminated)
             ec = ep_crash[:m]
             ec |= st.crashed
             env_steps += 1
@@ -313,10 +338,9 @@ class BatchedDQNTrainer:
             for f, p in zip(final, self.online):
                 f[glob] = p[loc].detach()
         params = final
-        rollout = evaluate_greedy(self.world, params, cfg.head, cfg.step_cap)
+        rollout = evaluate_greedy(self.world, params, cfg.head, cfg.step_cap, self.env.dynamics)
         conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
-        rc = self.reward_config
-        rc_dict = None if rc is None else (asdict(rc) if is_dataclass(rc) else dict(rc))
+        rc_dict = reward_config_dict(self.reward_config, self.env.reward)
         return TrainResult(self.world, cfg, self.seeds, params, returns, success, crashed, steps, eps_rec,
                            np.array(losses, dtype=np.float32).reshape(-1, M), conv, rollout,
                            agent_steps, env_steps, wall, rc_dict)
