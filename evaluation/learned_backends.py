@@ -11,9 +11,10 @@ table mixes two kinds of keys, told apart by name:
   ``converge_threshold`` …; ``algo`` comes from the entry).
 
 ``gamma`` sets both the agent's discount and the potential-shaping γ (they must agree for the
-shaping to be policy-invariant). The greedy evaluation rollout of each trained agent is scored by
-the harness like any planner; its inference time is the batch's greedy rollout time divided
-among the agents.
+shaping to be policy-invariant). ``rs_reading = "entry"`` (with ``rs`` hard or soft) trains on
+the entry RS reading's state (cell and entry border, :mod:`learned.gridenv`). The greedy
+evaluation rollout of each trained agent is scored by the harness like any planner; its
+inference time is the batch's greedy rollout time divided among the agents.
 """
 from __future__ import annotations
 
@@ -83,12 +84,14 @@ class DQNBackend:
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
         from learned.dqn import evaluate_greedy, train_agents
+        from learned.gridenv import grid_dynamics
 
         dqn, rew = self.split(config)
         res = train_agents(world, dqn, list(seeds), reward_config=rew)
         m = len(seeds)
+        dynamics = grid_dynamics(world, reward_config=rew)  # world analysis (entry RS reading), not timed
         t0 = time.perf_counter()
-        evaluate_greedy(world, res.params, res.config.head, res.config.step_cap)  # timed: the "hot start"
+        evaluate_greedy(world, res.params, res.config.head, res.config.step_cap, dynamics)  # timed: the "hot start"
         infer_s = (time.perf_counter() - t0) / m
         out = []
         for k, s in enumerate(seeds):

@@ -40,6 +40,8 @@ def test_train_human_summary(capsys):
     ["train", "fig13", "--episodes", "0"],
     ["train", "fig13", "--rs", "soft", "--omega", "1.5"],
     ["train", "fig13", "--agent", "a3c"],
+    ["train", "fig13", "--rs-reading", "entry"],            # the entry reading needs --rs hard/soft
+    ["train", "fig13", "--rs", "hard", "--rs-reading", "exit"],
 ])
 def test_bad_input_exits_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reading", choices=("literal", "potential"), default="literal",
                    help="how the cumulative map becomes a step reward (default literal)")
     p.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
+    p.add_argument("--rs-reading", choices=("markov", "entry"), default="markov",
+                   help="which connectivity C(i, j, k) RS uses: markov (per cell, default) or entry (j = the border "
+                        "the agent entered its region through; j joins the observation); needs --rs hard or soft")
     p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant (default: RewardConfig)")
     p.add_argument("--l", type=int, dest="l", default=None, help="half side of the l-square")
     p.add_argument("--omega", type=float, default=None)
@@ -60,7 +63,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _reward_config(args: argparse.Namespace) -> Any:
     from learned.rewards import RewardConfig
 
-    kw: dict[str, Any] = {"model": args.reward, "reading": args.reading, "rs": args.rs}
+    if args.rs_reading != "markov" and args.rs == "none":
+        raise ParameterError(f"--rs-reading {args.rs_reading} chooses how region segmentation is read; "
+                             "it needs --rs hard or --rs soft")
+    kw: dict[str, Any] = {"model": args.reward, "reading": args.reading, "rs": args.rs, "rs_reading": args.rs_reading}
     for name in ("C", "l", "omega", "rho", "region", "parts"):
         v = getattr(args, name)
         if v is not None:
