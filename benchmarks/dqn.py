@@ -6,11 +6,16 @@ steps per second, training included, the ratio (target ≥ 5×), the peak reside
 replay memory a full default run of M agents can need, and either a projection or (``--full``)
 a measurement of the wall time of one 100-agent cell to the default episode budget.
 
-    python benchmarks/dqn.py [--world env1] [--agents 100] [--steps 300] [--sb3-episodes 40] [--full]
+    python benchmarks/dqn.py [--world env1] [--agents 100] [--steps 300] [--sb3-episodes 40] [--full] [--ftz]
+
+``--ftz`` also trains M agents for ``--age`` lockstep steps (long enough for dead ReLU units to
+leave Adam moments at denormals) and then times the Adam step without and with denormals flushed
+to zero (the trainer's setting, learned/dqn/numerics.py).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import resource
 import time
@@ -18,6 +23,7 @@ import time
 import numpy as np
 import torch
 
+import learned.dqn.trainer as trainer_module
 from learned.dqn import BatchedDQNTrainer, DQNConfig, agent_seeds
 from learned.rewards import RewardConfig
 from learned.sb3_reference import train_sb3_agents
@@ -32,6 +38,8 @@ def main() -> None:
     ap.add_argument("--sb3-episodes", type=int, default=40, help="episodes per SB3 agent")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--full", action="store_true", help="also train one full cell to the default episode budget")
+    ap.add_argument("--ftz", action="store_true", help="also compare flush-to-zero on and off on an aged trainer")
+    ap.add_argument("--age", type=int, default=3000, help="lockstep steps before the --ftz comparison")
     a = ap.parse_args()
     world = load_world(a.world)
     rc = RewardConfig(model="cumulative", rs="hard")
@@ -76,12 +84,38 @@ def main() -> None:
           f"{mean_len:.0f} steps in SB3's first {a.sb3_episodes}, up to {full_cfg.step_cap}): "
           f"{full_cfg.episodes * mean_len * res.wall_s / res.env_steps / 60:.1f} min at that length, "
           f"{full_cfg.episodes * full_cfg.step_cap * res.wall_s / res.env_steps / 60:.1f} min if every episode hits the cap")
+    if a.ftz:
+        ftz_comparison(world, rc, a.agents, a.age)
     if a.full:
         t0 = time.perf_counter()
         full = BatchedDQNTrainer(world, DQNConfig(), agent_seeds(0, a.agents), reward_config=rc).run()
         print(f"full cell: {time.perf_counter() - t0:.0f} s wall, {full.env_steps} lockstep steps, "
               f"outcomes {full.outcome_counts()}, peak RSS "
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GiB")
+
+
+def ftz_comparison(world, rc: RewardConfig, agents: int, age: int) -> None:
+    """Adam step of an aged trainer without and then with denormals flushed (the trainer's setting).
+
+    Off first: a flushed step zeroes the denormal moments, after which both would be fast."""
+    tr = BatchedDQNTrainer(world, DQNConfig(episodes=10_000), agent_seeds(0, agents), reward_config=rc)
+    flush = trainer_module.flush_denormals
+    trainer_module.flush_denormals = contextlib.nullcontext   # age it the way it was before
+    try:
+        tr.run(max_env_steps=age)
+    finally:
+        trainer_module.flush_denormals = flush
+    tiny = torch.finfo(torch.float32).tiny
+    m = tr.opt.state[tr.online[2]]["exp_avg"]
+    frac = float(((m != 0) & (m.abs() < tiny)).float().mean())
+    print(f"after {age} lockstep steps: {100 * frac:.1f}% of the 128x128 layer's Adam first moments are denormal")
+    for flush in (False, True):
+        torch.set_flush_denormal(flush)
+        t0 = time.perf_counter()
+        for _ in range(10):
+            tr.opt.step()
+        print(f"  Adam step, flush-to-zero {'on' if flush else 'off'}: {(time.perf_counter() - t0) * 100:.1f} ms")
+    torch.set_flush_denormal(False)
 
 
 if __name__ == "__main__":

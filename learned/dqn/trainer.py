@@ -46,6 +46,7 @@ from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_
 
 from .config import DQNConfig
 from .metrics import episodes_to_converge
+from .numerics import flush_denormals
 from .nets import Params, head_input, init_agent_params, layer_sizes, make_optimizer, q_all, stack_params, td_grads
 from .replay import StackedReplay
 from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
@@ -261,7 +262,13 @@ class BatchedDQNTrainer:
 
         Agents that have finished are dropped from the batch (see :meth:`_drop`), so one trainer
         runs once to completion; a run stopped by ``max_env_steps`` may be continued by calling
-        ``run`` again (its episodes are then counted afresh)."""
+        ``run`` again (its episodes are then counted afresh). Denormals are flushed to zero
+        meanwhile (:mod:`learned.dqn.numerics`: same bits, much faster Adam)."""
+        with flush_denormals():
+            return self._train(progress, progress_every, max_env_steps)
+
+    def _train(self, progress: Callable[[Progress], None] | None, progress_every: int,
+               max_env_steps: int | None) -> TrainResult:
         if self.m < self.m_total:
             raise ParameterError("this trainer has finished training (its agents left the batch); make a new one")
         cfg, M, E = self.cfg, self.m_total, self.cfg.episodes
