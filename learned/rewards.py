@@ -107,6 +107,9 @@ class RewardConfig:
                 raise ParameterError(f"reward parameter {name}={getattr(self, name)}: must be in the open interval (0, 1)")
         if self.model == "traditional" and self.rs != "none":
             raise ParameterError(f"region segmentation (rs={self.rs}) applies to the cumulative model, not the traditional one")
+        if self.rs == "none" and self.rs_reading != "markov":
+            raise ParameterError(f"rs_reading={self.rs_reading!r} chooses how region segmentation is read; "
+                                 "it needs rs = hard or soft")
         SegmentationParams(self.region, self.parts)
 
     @property

@@ -124,12 +124,12 @@ def test_every_region_change_enters_through_a_border_holding_the_landing_or_left
 
 def test_markov_state_is_the_cell():
     w = wall_world()
-    for rc in (RewardConfig(), RewardConfig(rs="hard"), RewardConfig(rs="none", rs_reading="entry")):
+    for rc in (RewardConfig(), RewardConfig(rs="hard"), {"rs": "none", "rs_reading": "entry"}):
         dyn = grid_dynamics(w, reward_config=rc)
         assert dyn.entry is None and dyn.num_states == 49 and observation_width(rc) == 2
         np.testing.assert_array_equal(dyn.observations(), position_table(w.shape))
-        env = GridNavEnv(w, reward_config=rc)
-        assert env.observation_space.shape == (2,)
+        if isinstance(rc, RewardConfig):
+            assert GridNavEnv(w, reward_config=rc).observation_space.shape == (2,)
     assert observation_width(ENTRY) == 3 and observation_width({"rs": "soft", "rs_reading": "entry"}) == 3
 
 

@@ -184,7 +184,7 @@ def test_potential_terminal_transitions():
 @pytest.mark.parametrize("kw", [dict(C=0.6), dict(C=0.0), dict(l=-1), dict(omega=1.0), dict(rho=0.0),
                                 dict(omega=1.5), dict(gamma=0.0), dict(r_crash=1.0), dict(model="x"),
                                 dict(model="traditional", rs="hard"), dict(parts=0), dict(region=2),
-                                dict(d_floor=0.0), dict(l=1.5)])
+                                dict(d_floor=0.0), dict(l=1.5), dict(rs="none", rs_reading="entry")])
 def test_bad_reward_params(kw):
     with pytest.raises(ParameterError):
         RewardConfig(**kw)
