@@ -285,13 +285,16 @@ def _censored_episodes(rs: list[dict[str, Any]]) -> np.ndarray:
 
 
 def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -> None:
+    def rest(e: Entry) -> dict[str, Any]:
+        """The entry's settings other than the reward model and its reading (what must match)."""
+        return {k: v for k, v in e.params.items() if k not in ("reward", "reading")}
+
     pairs = []
     for a in agents:
         if str(a.params.get("reward", "")).startswith("traditional"):
-            rest = {k: v for k, v in a.params.items() if k != "reward"}
             for b in agents:
                 if b.name == a.name and str(b.params.get("reward", "")).startswith("cumulative") and \
-                        {k: v for k, v in b.params.items() if k != "reward"} == rest:
+                        rest(b) == rest(a):
                     pairs.append((a, b))
     if not pairs:
         return

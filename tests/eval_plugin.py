@@ -117,11 +117,12 @@ class ToyBackend:
     """A 'trainer' whose agents converge after a seed-dependent number of episodes.
 
     Config: ``reward`` ("traditional" or "cumulative": cumulative converges in about half the
-    episodes), ``episodes`` (int).
+    episodes), ``reading`` (accepted and ignored, as the real backends' reward reading),
+    ``episodes`` (int).
     """
 
     def check(self, config: dict[str, Any]) -> None:
-        unknown = set(config) - {"reward", "episodes"}
+        unknown = set(config) - {"reward", "reading", "episodes"}
         if unknown:
             raise ParameterError(f"toy agent: unknown config key(s) {', '.join(sorted(unknown))}")
         if config.get("reward", "traditional") not in ("traditional", "cumulative"):

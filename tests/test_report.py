@@ -78,7 +78,7 @@ algo = "evaltest-toy"
 label = "toy cumulative"
 paper = "DQN-RS"
 agents = 8
-config = { reward = "cumulative", episodes = 40 }
+config = { reward = "cumulative", reading = "literal", episodes = 40 }  # paired with traditional all the same
 [[planner]]
 name = "not-there-yet"
 optional = true
