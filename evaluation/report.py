@@ -305,8 +305,9 @@ def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -
              "converge (an agent that never converged counts at its full budget); *fewer episodes* = "
              "1 − E_cumulative / E_traditional, *efficiency gain* = E_traditional / E_cumulative − 1 "
              "(the two readings of the paper's percentage), with bootstrap 95 % intervals (agents resampled "
-             "within each group). Where only one group converged at all, its E is exact and the other's a "
-             "lower bound, so the percentages understate the difference.")
+             "within each group). E is a lower bound wherever some agents did not "
+             "converge; where one group never converged (E = its budget), the true difference is larger than "
+             "shown.")
     L.append("")
     L.append("| traditional | cumulative | world | converged (trad. / cum.) | E traditional | E cumulative | "
              "fewer episodes | efficiency gain | paper |")
