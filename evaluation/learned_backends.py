@@ -91,7 +91,7 @@ class DQNBackend:
         m = len(seeds)
         dynamics = grid_dynamics(world, reward_config=rew)  # world analysis (entry RS reading), not timed
         t0 = time.perf_counter()
-        evaluate_greedy(world, res.params, res.config.head, res.config.step_cap, dynamics)  # timed: the "hot start"
+        evaluate_greedy(res.params, res.config.head, res.config.step_cap, dynamics)  # timed: the "hot start"
         infer_s = (time.perf_counter() - t0) / m
         out = []
         for k, s in enumerate(seeds):

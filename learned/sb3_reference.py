@@ -156,6 +156,6 @@ def train_sb3_agents(world: World, config: DQNConfig, seeds: Sequence[int], rewa
         world, cfg, [int(s) for s in seeds], params, np.stack([r.returns for r in runs]), success,
         np.stack([r.crashed for r in runs]), np.stack([r.steps for r in runs]), np.stack([r.epsilon for r in runs]),
         np.zeros((0, len(runs)), np.float32), episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold),
-        evaluate_greedy(world, params, cfg.head, cfg.step_cap, dynamics), sum(r.agent_steps for r in runs), 0, wall,
+        evaluate_greedy(params, cfg.head, cfg.step_cap, dynamics), sum(r.agent_steps for r in runs), 0, wall,
         reward_config_dict(reward_config, reward), extra={"implementation": "stable-baselines3", "jobs": jobs,
                                          "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]})

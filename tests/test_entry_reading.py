@@ -195,7 +195,7 @@ def test_trainer_under_entry_saves_loads_and_plans_the_same_path(head, tmp_path)
     w, rc = small_entry_world()
     cfg = DQNConfig(head=head, hidden=(16, 16), episodes=6, step_cap=30, batch_size=8, capacity=400, target_update=5)
     tr = BatchedDQNTrainer(w, cfg, [1, 2, 3], reward_config=rc)
-    assert tr.pos.shape == (49 * 9, 3) and tr.replay.state_dtype == np.uint16 and tr.target_q.shape == (3, 49 * 9, 8)
+    assert tr.obs.shape == (49 * 9, 3) and tr.replay.state_dtype == np.uint16 and tr.target_q.shape == (3, 49 * 9, 8)
     stored = []                                             # largest stored state id, during training
     res = tr.run(lambda p: stored.append(int(tr.replay.s[:, : tr.replay.size].max(initial=0))), progress_every=1)
     assert res.params[0].shape[1] == (5 if head == "action-in" else 3)

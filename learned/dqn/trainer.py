@@ -117,15 +117,11 @@ def greedy_policy(params: Params, head: str, obs_table: torch.Tensor) -> Callabl
     return act
 
 
-def evaluate_greedy(world: World, params: Params, head: str, max_steps: int,
-                    dynamics: GridDynamics | None = None) -> RolloutResult:
-    """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed).
-
-    ``dynamics`` are the MDP the agents were trained on (:func:`learned.gridenv.grid_dynamics`;
-    needed for the entry RS reading); None = the Markov dynamics of ``world``."""
-    dyn = GridDynamics.from_world(world) if dynamics is None else dynamics
-    obs = torch.from_numpy(dyn.observations())
-    return greedy_rollout(dyn, greedy_policy(params, head, obs), params[0].shape[0], max_steps)
+def evaluate_greedy(params: Params, head: str, max_steps: int, dynamics: GridDynamics) -> RolloutResult:
+    """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed) in the MDP they
+    were trained on (:func:`learned.gridenv.grid_dynamics`: the entry RS reading changes the state)."""
+    obs = torch.from_numpy(dynamics.observations())
+    return greedy_rollout(dynamics, greedy_policy(params, head, obs), params[0].shape[0], max_steps)
 
 
 def clip_per_agent(params: Params, max_norm: float) -> None:
@@ -165,7 +161,7 @@ class BatchedDQNTrainer:
         seeds_arr = np.array(self.seeds, dtype=np.uint64)
         self.explore = AgentStreams(seeds_arr, EXPLORE)
         self.sample = AgentStreams(seeds_arr, SAMPLE)
-        self.pos = torch.from_numpy(dyn.observations())
+        self.obs = torch.from_numpy(dyn.observations())
         self.updates = 0
         # The target network is constant between copies, so its Q values at every state are
         # computed once per copy and looked up (when the table is small), instead of a forward
@@ -187,9 +183,9 @@ class BatchedDQNTrainer:
             if self._fresh is not None:
                 self._fresh[:] = False
             elif self.use_table:
-                self.target_q = q_all(self.target, self.cfg.head, self.pos.expand(self.m, -1, -1))
+                self.target_q = q_all(self.target, self.cfg.head, self.obs.expand(self.m, -1, -1))
 
-    def _target_values(self, s2: np.ndarray, pos_s2: torch.Tensor) -> torch.Tensor:
+    def _target_values(self, s2: np.ndarray, obs_s2: torch.Tensor) -> torch.Tensor:
         """Q⁻(s', ·) for the mini-batch: (M, B, 8)."""
         if self.target_q is not None:
             idx = s2.astype(np.int64)
@@ -197,28 +193,28 @@ class BatchedDQNTrainer:
                 need = np.unique(idx[~self._fresh[idx]])
                 if need.size:
                     rows = torch.from_numpy(need)
-                    self.target_q[:, rows] = q_all(self.target, self.cfg.head, self.pos[rows].expand(self.m, -1, -1))
+                    self.target_q[:, rows] = q_all(self.target, self.cfg.head, self.obs[rows].expand(self.m, -1, -1))
                     self._fresh[need] = True
             t = torch.from_numpy(idx)
             return self.target_q.gather(1, t[:, :, None].expand(-1, -1, 8))
-        return q_all(self.target, self.cfg.head, pos_s2)
+        return q_all(self.target, self.cfg.head, obs_s2)
 
     def _update(self) -> np.ndarray:
         cfg = self.cfg
         idx = np.floor(self.sample.uniform(cfg.batch_size) * self.replay.size).astype(np.int64)
         s, a, r, s2, term = self.replay.gather(idx)
-        pos_s = self.pos[torch.from_numpy(s.astype(np.int64))]
-        pos_s2 = self.pos[torch.from_numpy(s2.astype(np.int64))]
+        obs_s = self.obs[torch.from_numpy(s.astype(np.int64))]
+        obs_s2 = self.obs[torch.from_numpy(s2.astype(np.int64))]
         a_t = torch.from_numpy(a.astype(np.int64))
         with torch.no_grad():
-            q2_target = self._target_values(s2, pos_s2)
+            q2_target = self._target_values(s2, obs_s2)
             if cfg.algo == "ddqn":
-                a2 = q_all(self.online, cfg.head, pos_s2).argmax(-1, keepdim=True)
+                a2 = q_all(self.online, cfg.head, obs_s2).argmax(-1, keepdim=True)
                 v2 = q2_target.gather(2, a2)[:, :, 0]
             else:
                 v2 = q2_target.max(-1).values
             y = torch.from_numpy(r) + cfg.gamma * (1.0 - torch.from_numpy(term.astype(np.float32))) * v2
-            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, pos_s, a_t), a_t, y, cfg.loss)
+            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, obs_s, a_t), a_t, y, cfg.loss)
         for p, g in zip(self.online, grads):
             p.grad = g
         if cfg.max_grad_norm is not None:
@@ -293,7 +289,7 @@ class BatchedDQNTrainer:
             eps = cfg.epsilon(de)
             u = self.explore.uniform(2)
             with torch.no_grad():
-                q = q_all(self.online, cfg.head, self.pos[torch.from_numpy(state)][:, None, :])
+                q = q_all(self.online, cfg.head, self.obs[torch.from_numpy(state)][:, None, :])
             greedy = q[:, 0, :].argmax(-1).numpy()
             act = np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
             st = self.env.step(act)
@@ -345,7 +341,7 @@ class BatchedDQNTrainer:
             for f, p in zip(final, self.online):
                 f[glob] = p[loc].detach()
         params = final
-        rollout = evaluate_greedy(self.world, params, cfg.head, cfg.step_cap, self.env.dynamics)
+        rollout = evaluate_greedy(params, cfg.head, cfg.step_cap, self.env.dynamics)
         conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
         rc_dict = reward_config_dict(self.reward_config, self.env.reward)
         return TrainResult(self.world, cfg, self.seeds, params, returns, success, crashed, steps, eps_rec,
