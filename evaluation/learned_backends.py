@@ -1,14 +1,16 @@
 """Learned backends the harness knows: adapters from ``[[agent]]`` entries to the trainers in ``learned``.
 
-``dqn`` and ``ddqn``: the batched many-agent trainer of :mod:`learned.dqn`. An entry's ``config``
-table mixes two kinds of keys, told apart by name:
+``dqn`` and ``ddqn``: the batched many-agent trainer of :mod:`learned.dqn`; ``qlearning``: the
+batched tabular Q-learner of :mod:`learned.tabular` (same MDP and exploration, no network: the
+control for the DQN results). An entry's ``config`` table mixes two kinds of keys, told apart by name:
 
 - reward-model keys, the fields of :class:`learned.rewards.RewardConfig` (``model`` — also
   spelled ``reward`` — ``reading``, ``rs``, ``rs_reading``, ``r_reach``, ``r_crash``, ``C``,
   ``l``, ``d_floor``, ``omega``, ``rho``, ``region``, ``parts``);
 - agent keys, the fields of :class:`learned.dqn.DQNConfig` (``episodes``, ``head``, ``lr``,
   ``batch_size``, ``capacity``, ``target_update``, ``step_cap``, ``crash``, ``converge_window``,
-  ``converge_threshold`` …; ``algo`` comes from the entry).
+  ``converge_threshold`` …) or of :class:`learned.tabular.QLearningConfig` (``alpha``,
+  ``q_init``, the ε schedule, ``episodes``, ``step_cap``, ``crash`` …); ``algo`` comes from the entry.
 
 ``gamma`` sets both the agent's discount and the potential-shaping γ (they must agree for the
 shaping to be policy-invariant). ``rs_reading = "entry"`` (with ``rs`` hard or soft) trains on
@@ -31,39 +33,61 @@ from worldgen.world import World
 from .harness import AgentRun, LearnedBackend
 
 
-class DQNBackend:
-    """The batched DQN / Double DQN trainer behind the harness's learned-backend protocol."""
+class GridAgentBackend:
+    """What the grid-agent backends share: splitting an entry's config table into agent and reward
+    keys, the resolved settings for the run key, and turning the greedy rollouts into AgentRuns.
+
+    Subclasses set ``revision_key``/``config_key`` (the run key's names for them) and implement
+    :meth:`_config_class`, :meth:`revision`, :meth:`_fit` and :meth:`_evaluate`."""
+
+    revision_key = ""
+    config_key = ""
 
     def __init__(self, algo: str) -> None:
-        from learned.dqn import DQNConfig
         from learned.rewards import RewardConfig
 
         self.algo = algo
-        self._dqn_cls = DQNConfig
+        self._agent_cls = self._config_class()
         self._reward_cls = RewardConfig
-        self._dqn_keys = {f.name for f in fields(DQNConfig)} - {"algo"}
+        self._agent_keys = {f.name for f in fields(self._agent_cls)} - {"algo"}
         self._reward_keys = {f.name for f in fields(RewardConfig)}
 
+    def _config_class(self) -> type:
+        raise NotImplementedError
+
+    def revision(self) -> int:
+        raise NotImplementedError
+
+    def _agent_kwargs(self, kw: dict[str, Any]) -> dict[str, Any]:
+        """Agent keys as written in TOML -> the config class's arguments (default: unchanged)."""
+        return kw
+
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+        """Train the batch: a :class:`learned.dqn.TrainResult`."""
+        raise NotImplementedError
+
+    def _evaluate(self, res: Any, dynamics: Any) -> Any:
+        """The trained agents' greedy rollouts again (timed as inference)."""
+        raise NotImplementedError
+
     def split(self, config: dict[str, Any]) -> tuple[Any, Any]:
-        """(DQNConfig, RewardConfig) of an entry's config table; unknown keys are an error."""
+        """(agent config, RewardConfig) of an entry's config table; unknown keys are an error."""
         cfg = dict(config)
         if "reward" in cfg:
             if "model" in cfg:
                 raise ParameterError("give the reward model as `reward` or `model`, not both")
             cfg["model"] = cfg.pop("reward")
-        unknown = set(cfg) - self._dqn_keys - self._reward_keys
+        unknown = set(cfg) - self._agent_keys - self._reward_keys
         if unknown:
             raise ParameterError(f"{self.algo}: unknown config key(s) {', '.join(sorted(unknown))}; agent keys: "
-                                 f"{', '.join(sorted(self._dqn_keys))}; reward keys: reward, "
+                                 f"{', '.join(sorted(self._agent_keys))}; reward keys: reward, "
                                  f"{', '.join(sorted(self._reward_keys))}")
-        dqn = {k: v for k, v in cfg.items() if k in self._dqn_keys}
+        agent = {k: v for k, v in cfg.items() if k in self._agent_keys}
         rew = {k: v for k, v in cfg.items() if k in self._reward_keys}
         if "gamma" in cfg:
-            dqn["gamma"] = rew["gamma"] = cfg["gamma"]
-        if "hidden" in dqn and isinstance(dqn["hidden"], (int, str)):
-            dqn["hidden"] = tuple(int(x) for x in str(dqn["hidden"]).split("x"))
+            agent["gamma"] = rew["gamma"] = cfg["gamma"]
         try:
-            return self._dqn_cls(algo=self.algo, **dqn), self._reward_cls(**rew)
+            return self._agent_cls(algo=self.algo, **self._agent_kwargs(agent)), self._reward_cls(**rew)
         except TypeError as exc:
             raise ParameterError(f"{self.algo}: {exc}") from None
 
@@ -77,21 +101,18 @@ class DQNBackend:
         """
         from dataclasses import asdict
 
-        from learned.dqn import TRAINER_REVISION
-
-        dqn, rew = self.split(config)
-        return {"trainer_revision": TRAINER_REVISION, "dqn": asdict(dqn), "reward": asdict(rew)}
+        agent, rew = self.split(config)
+        return {self.revision_key: self.revision(), self.config_key: asdict(agent), "reward": asdict(rew)}
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
-        from learned.dqn import evaluate_greedy, train_agents
         from learned.gridenv import grid_dynamics
 
-        dqn, rew = self.split(config)
-        res = train_agents(world, dqn, list(seeds), reward_config=rew)
+        agent, rew = self.split(config)
+        res = self._fit(world, agent, rew, list(seeds))
         m = len(seeds)
         dynamics = grid_dynamics(world, reward_config=rew)  # world analysis (entry RS reading), not timed
         t0 = time.perf_counter()
-        evaluate_greedy(res.params, res.config.head, res.config.step_cap, dynamics)  # timed: the "hot start"
+        self._evaluate(res, dynamics)  # timed: the "hot start"
         infer_s = (time.perf_counter() - t0) / m
         out = []
         for k, s in enumerate(seeds):
@@ -114,6 +135,65 @@ class DQNBackend:
         return out
 
 
+class DQNBackend(GridAgentBackend):
+    """The batched DQN / Double DQN trainer behind the harness's learned-backend protocol."""
+
+    revision_key = "trainer_revision"
+    config_key = "dqn"
+
+    def _config_class(self) -> type:
+        from learned.dqn import DQNConfig
+
+        return DQNConfig
+
+    def revision(self) -> int:
+        from learned.dqn import TRAINER_REVISION
+
+        return TRAINER_REVISION
+
+    def _agent_kwargs(self, kw: dict[str, Any]) -> dict[str, Any]:
+        if "hidden" in kw and isinstance(kw["hidden"], (int, str)):
+            kw["hidden"] = tuple(int(x) for x in str(kw["hidden"]).split("x"))
+        return kw
+
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+        from learned.dqn import train_agents
+
+        return train_agents(world, agent, seeds, reward_config=rew)
+
+    def _evaluate(self, res: Any, dynamics: Any) -> Any:
+        from learned.dqn import evaluate_greedy
+
+        return evaluate_greedy(res.params, res.config.head, res.config.step_cap, dynamics)
+
+
+class QLearningBackend(GridAgentBackend):
+    """Batched tabular Q-learning (:mod:`learned.tabular`): the DQN runs' control without a network."""
+
+    revision_key = "tabular_revision"
+    config_key = "qlearning"
+
+    def _config_class(self) -> type:
+        from learned.tabular import QLearningConfig
+
+        return QLearningConfig
+
+    def revision(self) -> int:
+        from learned.tabular import TABULAR_REVISION
+
+        return TABULAR_REVISION
+
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+        from learned.tabular import train_qlearning
+
+        return train_qlearning(world, agent, seeds, reward_config=rew)
+
+    def _evaluate(self, res: Any, dynamics: Any) -> Any:
+        from learned.tabular import evaluate_q_greedy
+
+        return evaluate_q_greedy(res.params[0].numpy(), res.config.step_cap, dynamics)
+
+
 def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) -> None:
     """Register every backend whose trainer is installed (called by the harness on first use)."""
     try:
@@ -123,3 +203,4 @@ def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) 
         return
     register("dqn", lambda: DQNBackend("dqn"))
     register("ddqn", lambda: DQNBackend("ddqn"))
+    register("qlearning", lambda: QLearningBackend("qlearning"))

@@ -1,10 +1,13 @@
-"""``trapbench train WORLD``: train M independent grid agents (DQN, Double DQN or SB3 DQN).
+"""``trapbench train WORLD``: train M independent grid agents (DQN, Double DQN, SB3 DQN, or tabular
+Q-learning, the control without function approximation: :mod:`learned.tabular`).
 
 Shows a progress bar (finished episodes, agent-steps/s, current success rate) on stderr, then a
 summary of the agents' greedy rollouts: reached / trapped / crashed with Wilson 95 % intervals,
 and the median episodes to converge. ``--json`` prints the summary as one JSON object on stdout.
 ``-o DIR`` writes ``agents.pt`` (weights + config, :mod:`learned.agent_io`), ``curves.npz``
-(per agent and episode: return, success, crashed, steps, ε) and ``summary.json``.
+(per agent and episode: return, success, crashed, steps, ε) and ``summary.json``; for
+``--agent qlearning`` ``qtables.npz`` (the Q tables, agents × states × 8, and the seeds) instead
+of ``agents.pt``.
 """
 from __future__ import annotations
 
@@ -20,11 +23,14 @@ from worldgen.errors import ParameterError
 
 from .console import console, err_console, print_json
 
-AGENTS = ("dqn", "ddqn", "sb3-dqn")
+AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning")
+#: Options that set a network trainer's hyper-parameters (not the tabular agent's).
+NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "--lr"),
+                   ("target_update", "--target-update"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train independent DQN / DDQN / SB3-DQN agents on a grid world",
+    p = sub.add_parser("train", help="train independent DQN / DDQN / SB3-DQN / tabular Q-learning agents on a grid world",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
@@ -53,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
     p.add_argument("--target-update", type=int, default=None, help="gradient updates between target copies (default 250)")
+    p.add_argument("--alpha", type=float, default=None,
+                   help="qlearning: learning rate α of the tabular update, in (0, 1] (default 0.1)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the trapbench trainer (default 1)")
     p.add_argument("--jobs", type=int, default=None, help="sb3-dqn: parallel processes (default: one per core)")
     p.add_argument("-o", "--output", type=Path, default=None, help="run directory to write")
@@ -72,6 +80,24 @@ def _reward_config(args: argparse.Namespace) -> Any:
         if v is not None:
             kw[name] = v
     return RewardConfig(**kw)
+
+
+def _agent_config(args: argparse.Namespace) -> Any:
+    """The DQNConfig, or for ``--agent qlearning`` the QLearningConfig, the options ask for."""
+    if args.agent == "qlearning":
+        from learned.tabular import QLearningConfig
+
+        given = [flag for name, flag in NETWORK_OPTIONS if getattr(args, name) is not None]
+        if given:
+            raise ParameterError(f"{', '.join(given)}: network options; --agent qlearning has no network")
+        kw: dict[str, Any] = {"crash": args.crash}
+        for name in ("episodes", "step_cap", "alpha"):
+            if getattr(args, name) is not None:
+                kw[name] = getattr(args, name)
+        return QLearningConfig(**kw)
+    if args.alpha is not None:
+        raise ParameterError("--alpha is the tabular learning rate; it needs --agent qlearning")
+    return _dqn_config(args)
 
 
 def _dqn_config(args: argparse.Namespace) -> Any:
@@ -143,7 +169,10 @@ def _save(out: Path, result: Any, summary: dict[str, Any]) -> None:
     from learned.agent_io import save_agents
 
     out.mkdir(parents=True, exist_ok=True)
-    save_agents(out / "agents.pt", result)
+    if summary["agent"] == "qlearning":
+        np.savez_compressed(out / "qtables.npz", q=result.params[0].numpy(), seeds=np.array(result.seeds))
+    else:
+        save_agents(out / "agents.pt", result)
     np.savez_compressed(out / "curves.npz", returns=result.returns, success=result.success, crashed=result.crashed,
                         steps=result.steps, epsilon=result.epsilon,
                         episodes_to_converge=result.episodes_to_converge,
@@ -164,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"output {args.output} exists and is not a directory")
     world = load_world(args.world)
     rcfg = _reward_config(args)
-    cfg = _dqn_config(args)
+    cfg = _agent_config(args)
     from learned.dqn import agent_seeds
     from learned.gridenv import make_grid_reward
 
@@ -179,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(summary)
         if args.output is not None:
-            console.print(f"wrote {args.output}/agents.pt, curves.npz, summary.json")
+            weights = "qtables.npz" if args.agent == "qlearning" else "agents.pt"
+            console.print(f"wrote {args.output}/{weights}, curves.npz, summary.json")
     return 0
 
 
@@ -198,6 +228,7 @@ def _train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, reward: An
             bar.update(task, info="(SB3: progress per finished run)")
             return train_sb3_agents(world, cfg, seeds, reward_config=rcfg, jobs=args.jobs)
         from learned.dqn import BatchedDQNTrainer
+        from learned.tabular import BatchedQLearningTrainer
 
         torch.set_num_threads(args.threads)
 
@@ -207,4 +238,5 @@ def _train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, reward: An
             bar.update(task, completed=done,
                        info=f"{sps:,.0f} agent-steps/s · success {100 * p.recent_success:.0f}%")
 
-        return BatchedDQNTrainer(world, cfg, seeds, reward=reward, reward_config=rcfg).run(progress, progress_every=50)
+        trainer = BatchedQLearningTrainer if args.agent == "qlearning" else BatchedDQNTrainer
+        return trainer(world, cfg, seeds, reward=reward, reward_config=rcfg).run(progress, progress_every=50)

@@ -22,8 +22,47 @@ Algo = Literal["dqn", "ddqn"]
 Head = Literal["action-in", "action-out"]
 
 
+class EpisodeSchedule:
+    """What every grid trainer's config shares (DQN here, tabular Q-learning in
+    :mod:`learned.tabular`): the discount, the per-agent ε schedule, episodes, step cap, crash
+    handling and the convergence rule. Subclasses are dataclasses with these fields."""
+
+    gamma: float
+    eps_start: float
+    eps_step: float
+    eps_min: float
+    episodes: int
+    step_cap: int | None
+    crash: str
+    converge_window: int
+    converge_threshold: float
+
+    def check_episode_settings(self) -> None:
+        """Raise ParameterError naming the first bad shared setting."""
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ParameterError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if self.step_cap is not None and int(self.step_cap) < 1:
+            raise ParameterError(f"step_cap must be a positive integer, got {self.step_cap!r}")
+        if int(self.episodes) < 1:
+            raise ParameterError(f"episodes must be a positive integer, got {self.episodes!r}")
+        if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
+            raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
+                                 f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
+        if self.crash not in ("end", "refuse"):
+            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
+        if int(self.converge_window) < 1 or not 0.0 < self.converge_threshold <= 1.0:
+            raise ParameterError("converge_window must be >= 1 and converge_threshold in (0, 1]")
+
+    def epsilon(self, episodes_done: Any) -> Any:
+        """ε for an agent that has finished ``episodes_done`` episodes (scalar or array)."""
+        import numpy as np
+
+        e = self.eps_start - self.eps_step * np.asarray(episodes_done, dtype=np.float64)
+        return np.maximum(self.eps_min, np.round(e, 12))
+
+
 @dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(EpisodeSchedule):
     """Hyper-parameters of one DQN/DDQN agent; ``None`` fields are derived from the world."""
 
     algo: Algo = "dqn"
@@ -57,29 +96,19 @@ class DQNConfig:
         object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
         if not self.hidden or min(self.hidden) < 1:
             raise ParameterError(f"hidden layer sizes must be positive, got {self.hidden!r}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ParameterError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        self.check_episode_settings()
         if not self.lr > 0:
             raise ParameterError(f"learning rate must be positive, got {self.lr!r}")
-        for name in ("batch_size", "capacity", "learning_starts", "step_cap"):
+        for name in ("batch_size", "capacity", "learning_starts"):
             v = getattr(self, name)
             if v is not None and int(v) < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-        if int(self.episodes) < 1:
-            raise ParameterError(f"episodes must be a positive integer, got {self.episodes!r}")
         if int(self.target_update) < 1:
             raise ParameterError(f"target_update must be a positive integer, got {self.target_update!r}")
-        if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
-            raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
-                                 f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
         if self.loss not in ("squared", "huber"):
             raise ParameterError(f"loss must be 'squared' or 'huber', got {self.loss!r}")
         if self.max_grad_norm is not None and not self.max_grad_norm > 0:
             raise ParameterError(f"max_grad_norm must be positive or None, got {self.max_grad_norm!r}")
-        if self.crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
-        if int(self.converge_window) < 1 or not 0.0 < self.converge_threshold <= 1.0:
-            raise ParameterError("converge_window must be >= 1 and converge_threshold in (0, 1]")
 
     def resolved(self, world: World) -> "DQNConfig":
         """A copy with every ``None`` replaced by its world-derived default."""
@@ -109,10 +138,3 @@ class DQNConfig:
         if "adam_betas" in d:
             d["adam_betas"] = tuple(d["adam_betas"])
         return cls(**d)
-
-    def epsilon(self, episodes_done: Any) -> Any:
-        """ε for an agent that has finished ``episodes_done`` episodes (scalar or array)."""
-        import numpy as np
-
-        e = self.eps_start - self.eps_step * np.asarray(episodes_done, dtype=np.float64)
-        return np.maximum(self.eps_min, np.round(e, 12))

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 import torch
@@ -41,7 +41,7 @@ from worldgen.errors import ParameterError
 from worldgen.planning import Outcome
 from worldgen.world import World
 
-from learned.batched_env import BatchedGridEnv
+from learned.batched_env import BatchStep, BatchedGridEnv
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
 
 from .config import DQNConfig
@@ -50,6 +50,9 @@ from .numerics import flush_denormals
 from .nets import Params, head_input, init_agent_params, layer_sizes, make_optimizer, q_all, stack_params, td_grads
 from .replay import StackedReplay
 from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
+
+if TYPE_CHECKING:
+    from learned.tabular import QLearningConfig
 
 
 #: Largest per-run table of target Q values (M × states × 8 float32) kept instead of target passes.
@@ -73,9 +76,9 @@ class TrainResult:
     """Everything a training run produced (curves are agents × episodes)."""
 
     world: World
-    config: DQNConfig
+    config: DQNConfig | QLearningConfig   # the tabular trainer (learned.tabular) returns one too
     seeds: list[int]
-    params: Params
+    params: Params                        # the tabular trainer's: [Q table (M, states, 8) float64]
     returns: np.ndarray
     success: np.ndarray
     crashed: np.ndarray
@@ -134,22 +137,66 @@ def clip_per_agent(params: Params, max_norm: float) -> None:
         p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
 
 
-class BatchedDQNTrainer:
-    """M agents, one per seed; see the module docstring for the exact update."""
+def epsilon_greedy(explore: AgentStreams, eps: np.ndarray, greedy: np.ndarray) -> np.ndarray:
+    """ε-greedy actions from two draws per agent (step 1 of the module docstring): u0 < ε explores
+    with action floor(8 u1), otherwise the agent's ``greedy`` action."""
+    u = explore.uniform(2)
+    return np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
 
-    def __init__(self, world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
+
+class EpisodeCurves:
+    """A batched run's learning curves, agents × episodes: return, success, crash, steps, ε."""
+
+    def __init__(self, agents: int, episodes: int) -> None:
+        self.returns = np.zeros((agents, episodes))
+        self.success = np.zeros((agents, episodes), dtype=bool)
+        self.crashed = np.zeros((agents, episodes), dtype=bool)
+        self.steps = np.zeros((agents, episodes), dtype=np.int64)
+        self.epsilon = np.zeros((agents, episodes))
+
+    def record(self, st: BatchStep, fin: np.ndarray, agents: np.ndarray, episode: np.ndarray,
+               crashed: np.ndarray, eps: np.ndarray) -> None:
+        """Store the episodes that ended in ``st`` where ``fin`` (the env's rows) as episode
+        ``episode`` of ``agents`` (their global rows); ``crashed``/``eps`` are per env row."""
+        self.returns[agents, episode] = st.episode_return[fin]
+        self.success[agents, episode] = st.reached[fin]
+        self.crashed[agents, episode] = crashed[fin]
+        self.steps[agents, episode] = st.episode_steps[fin]
+        self.epsilon[agents, episode] = eps[fin]
+
+
+class LockstepTrainer:
+    """What the batched grid trainers share (this one and :mod:`learned.tabular`'s): one seed per
+    agent, the config resolved on the world, the M-agent env, and the progress snapshot."""
+
+    def __init__(self, world: World, config: Any, seeds: Sequence[int], reward: Any = None,
                  reward_config: Any = None) -> None:
         if len(seeds) < 1:
             raise ParameterError("need at least one agent seed")
         self.world = world
         self.cfg = config.resolved(world)
         self.seeds = [int(s) for s in seeds]
-        self.m = len(self.seeds)          # agents still in the batch
-        self.m_total = self.m
-        self.alive = np.arange(self.m)    # their indices among all agents
+        self.m = len(self.seeds)          # agents in the batch
         self.reward_config = reward_config
         self.env = BatchedGridEnv(world, self.m, reward=reward, reward_config=reward_config,
                                   step_cap=self.cfg.step_cap, crash=self.cfg.crash)
+
+    def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
+                  t0: float) -> Progress:
+        w = self.cfg.converge_window
+        vals = [success[k, max(0, n - w):n].mean() for k, n in enumerate(done_eps) if n > 0]
+        return Progress(env_steps, agent_steps, done_eps.copy(), float(np.mean(vals)) if vals else 0.0,
+                        time.perf_counter() - t0, self.cfg.episodes)
+
+
+class BatchedDQNTrainer(LockstepTrainer):
+    """M agents, one per seed; see the module docstring for the exact update."""
+
+    def __init__(self, world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
+                 reward_config: Any = None) -> None:
+        super().__init__(world, config, seeds, reward, reward_config)
+        self.m_total = self.m             # self.m: agents still in the batch
+        self.alive = np.arange(self.m)    # their indices among all agents
         dyn = self.env.dynamics
         sizes = layer_sizes(self.cfg.head, self.cfg.hidden, dyn.obs_dim)
         self.online = stack_params([init_agent_params(init_seed(s), sizes) for s in self.seeds])
@@ -268,11 +315,7 @@ class BatchedDQNTrainer:
         if self.m < self.m_total:
             raise ParameterError("this trainer has finished training (its agents left the batch); make a new one")
         cfg, M, E = self.cfg, self.m_total, self.cfg.episodes
-        returns = np.zeros((M, E))
-        success = np.zeros((M, E), dtype=bool)
-        crashed = np.zeros((M, E), dtype=bool)
-        steps = np.zeros((M, E), dtype=np.int64)
-        eps_rec = np.zeros((M, E))
+        curves = EpisodeCurves(M, E)
         ep_crash = np.zeros(M, dtype=bool)   # local rows (first self.m entries used)
         done_eps = np.zeros(M, dtype=np.int64)  # local rows
         done_global = np.zeros(M, dtype=np.int64)
@@ -287,11 +330,9 @@ class BatchedDQNTrainer:
             de = done_eps[:m]
             active = de < E
             eps = cfg.epsilon(de)
-            u = self.explore.uniform(2)
             with torch.no_grad():
                 q = q_all(self.online, cfg.head, self.obs[torch.from_numpy(state)][:, None, :])
-            greedy = q[:, 0, :].argmax(-1).numpy()
-            act = np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
+            act = epsilon_greedy(self.explore, eps, q[:, 0, :].argmax(-1).numpy())
             st = self.env.step(act)
             self.replay.add(st.prev_state, act, st.reward, st.next_state, st.terminated)
             ec = ep_crash[:m]
@@ -300,12 +341,8 @@ class BatchedDQNTrainer:
             agent_steps += int(active.sum())
             fin = st.done & active
             if fin.any():
-                k, j = gid[fin], de[fin]
-                returns[k, j] = st.episode_return[fin]
-                success[k, j] = st.reached[fin]
-                crashed[k, j] = ec[fin]
-                steps[k, j] = st.episode_steps[fin]
-                eps_rec[k, j] = eps[fin]
+                k = gid[fin]
+                curves.record(st, fin, k, de[fin], ec, eps)
                 de[fin] += 1
                 done_global[k] += 1
                 ec[fin] = False
@@ -330,10 +367,10 @@ class BatchedDQNTrainer:
                     done_eps[: self.m] = de[keep]
                     ep_crash[: self.m] = ec[keep]
             if progress is not None and env_steps % progress_every == 0:
-                progress(self._snapshot(env_steps, agent_steps, done_global, success, t0))
+                progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
         wall = time.perf_counter() - t0
         if progress is not None:
-            progress(self._snapshot(env_steps, agent_steps, done_global, success, t0))
+            progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
         with torch.no_grad():
             rest = done_global[self.alive] < E
             loc = torch.from_numpy(np.flatnonzero(rest))
@@ -342,18 +379,11 @@ class BatchedDQNTrainer:
                 f[glob] = p[loc].detach()
         params = final
         rollout = evaluate_greedy(params, cfg.head, cfg.step_cap, self.env.dynamics)
-        conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
+        conv = episodes_to_converge(curves.success, cfg.converge_window, cfg.converge_threshold)
         rc_dict = reward_config_dict(self.reward_config, self.env.reward)
-        return TrainResult(self.world, cfg, self.seeds, params, returns, success, crashed, steps, eps_rec,
-                           np.array(losses, dtype=np.float32).reshape(-1, M), conv, rollout,
-                           agent_steps, env_steps, wall, rc_dict)
-
-    def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
-                  t0: float) -> Progress:
-        w = self.cfg.converge_window
-        vals = [success[k, max(0, n - w):n].mean() for k, n in enumerate(done_eps) if n > 0]
-        return Progress(env_steps, agent_steps, done_eps.copy(), float(np.mean(vals)) if vals else 0.0,
-                        time.perf_counter() - t0, self.cfg.episodes)
+        return TrainResult(self.world, cfg, self.seeds, params, curves.returns, curves.success, curves.crashed,
+                           curves.steps, curves.epsilon, np.array(losses, dtype=np.float32).reshape(-1, M), conv,
+                           rollout, agent_steps, env_steps, wall, rc_dict)
 
 
 def train_agents(world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
