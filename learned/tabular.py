@@ -10,10 +10,14 @@ Per environment step and agent, in this order (the DQN trainer's order, :mod:`le
 
 1. two exploration draws u0, u1 from the agent's ``AgentStreams(seeds, EXPLORE)`` stream: with
    probability ε (u0 < ε, ε by the agent's finished episodes, :meth:`QLearningConfig.epsilon`)
-   the action is floor(8 u1), else the greedy action argmax_a Q[s, a] — ``np.argmax``, so ties
-   go to the lowest action index (with ``q_init`` everywhere, an unvisited state's greedy move
-   is action 0). Same seed, same draws, same ε: a tabular and a DQN agent of one seed explore
-   alike until their greedy actions differ;
+   the action is floor(8 u1), else the greedy action argmax_a Q[s, a]. Ties (every action of an
+   unvisited state while Q holds ``q_init``) are broken uniformly at random by default
+   (``ties="random"``: eight draws per step from the agent's ``TIES`` stream, the largest draw
+   among the tied actions wins), as tabular Q-learning is usually run; ``ties="first"`` takes
+   the lowest action index (``np.argmax``), which makes an unvisited state's greedy move always
+   action 0 — measured on an open 12 × 12 world, that alone keeps the traditional reward from
+   ever finding the goal (docs/qlearning.md). Same seed, same exploration draws, same ε: a
+   tabular and a DQN agent of one seed explore alike until their greedy actions differ;
 2. the environment step;
 3. one-step Watkins Q-learning on that transition (no replay, no target network):
    Q[s, a] += α (r + γ (1 − terminated) max_a' Q[s', a'] − Q[s, a]). Goal and crash ends (with
@@ -40,13 +44,13 @@ from worldgen.world import World
 
 from learned.dqn.config import DQNConfig, EpisodeSchedule
 from learned.dqn.metrics import episodes_to_converge
-from learned.dqn.rng import EXPLORE, AgentStreams
+from learned.dqn.rng import EXPLORE, TIES, AgentStreams
 from learned.dqn.trainer import EpisodeCurves, LockstepTrainer, Progress, TrainResult, epsilon_greedy
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
 
 #: Bump whenever a change alters what tabular training produces for the same config and seed
 #: (the evaluation store keys runs by it, so older stored runs are then not reused).
-TABULAR_REVISION = 1
+TABULAR_REVISION = 2
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,7 @@ class QLearningConfig(EpisodeSchedule):
     alpha: float = 0.1                   # learning rate of the one-step update, in (0, 1]
     gamma: float = DQNConfig.gamma
     q_init: float = 0.0                  # initial value of every Q[s, a]
+    ties: Literal["random", "first"] = "random"   # how equal greedy values are broken (module docstring)
     eps_start: float = DQNConfig.eps_start
     eps_step: float = DQNConfig.eps_step
     eps_min: float = DQNConfig.eps_min
@@ -73,6 +78,8 @@ class QLearningConfig(EpisodeSchedule):
             raise ParameterError(f"algo must be 'qlearning', got {self.algo!r}")
         if not 0.0 < self.alpha <= 1.0:
             raise ParameterError(f"alpha (learning rate) must be in (0, 1], got {self.alpha!r}")
+        if self.ties not in ("random", "first"):
+            raise ParameterError(f"ties must be 'random' or 'first', got {self.ties!r}")
         if not np.isfinite(self.q_init):
             raise ParameterError(f"q_init must be finite, got {self.q_init!r}")
         self.check_episode_settings()
@@ -114,8 +121,17 @@ class BatchedQLearningTrainer(LockstepTrainer):
         super().__init__(world, config, seeds, reward, reward_config)
         self.q = np.full((self.m, self.env.dynamics.num_states, 8), float(self.cfg.q_init))
         self.visits = np.zeros(self.q.shape, dtype=np.int64)   # updates of each (agent, state, action)
-        self.explore = AgentStreams(np.array(self.seeds, dtype=np.uint64), EXPLORE)
+        seeds_arr = np.array(self.seeds, dtype=np.uint64)
+        self.explore = AgentStreams(seeds_arr, EXPLORE)
+        self.tie_stream = AgentStreams(seeds_arr, TIES) if self.cfg.ties == "random" else None
         self.done_eps = np.zeros(self.m, dtype=np.int64)
+
+    def _greedy(self, qs: np.ndarray) -> np.ndarray:
+        """Greedy actions of (M, 8) Q rows under the config's tie rule."""
+        if self.tie_stream is None:
+            return qs.argmax(-1)
+        u = self.tie_stream.uniform(8)
+        return np.where(qs == qs.max(-1, keepdims=True), u, -1.0).argmax(-1)
 
     def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200) -> TrainResult:
         """Train until every agent has finished its episodes (once per trainer)."""
@@ -132,7 +148,7 @@ class BatchedQLearningTrainer(LockstepTrainer):
         while (de < E).any():
             active = de < E
             eps = cfg.epsilon(de)
-            act = epsilon_greedy(self.explore, eps, q[rows, state].argmax(-1))
+            act = epsilon_greedy(self.explore, eps, self._greedy(q[rows, state]))
             st = self.env.step(act)
             s, s2 = st.prev_state, st.next_state
             target = st.reward + cfg.gamma * np.where(st.terminated, 0.0, q[rows, s2].max(-1))

@@ -15,7 +15,7 @@ from evaluation.report import write_report
 from evaluation.runner import run_experiment
 from evaluation.store import Store
 from learned.dqn import BatchedDQNTrainer, DQNConfig
-from learned.dqn.rng import EXPLORE, AgentStreams
+from learned.dqn.rng import EXPLORE, TIES, AgentStreams
 from learned.gridenv import GridDynamics, GridNavEnv, grid_dynamics, transition_reward
 from learned.rewards import RewardConfig, build_grid_reward
 from learned.tabular import TABULAR_REVISION, BatchedQLearningTrainer, QLearningConfig, train_qlearning
@@ -99,6 +99,7 @@ def reference_qlearning(world: World, cfg: QLearningConfig, seed: int, reward_co
     cfg = cfg.resolved(world)
     env = GridNavEnv(world, reward_config=reward_config, step_cap=cfg.step_cap, crash=cfg.crash)
     explore = AgentStreams(np.array([seed]), EXPLORE)
+    ties = AgentStreams(np.array([seed]), TIES)
     q = np.full((env.dynamics.num_states, 8), cfg.q_init)
     returns, steps, success = [], [], []
     for episode in range(cfg.episodes):
@@ -106,8 +107,10 @@ def reference_qlearning(world: World, cfg: QLearningConfig, seed: int, reward_co
         s, ret, done = info["state"], 0.0, False
         eps = cfg.epsilon(episode)
         while not done:
+            best = np.flatnonzero(q[s] == q[s].max())          # random tie-break: largest of 8 draws
+            greedy = int(best[np.argmax(ties.uniform(8)[0][best])])
             u = explore.uniform(2)[0]
-            a = int(u[1] * 8) if u[0] < eps else int(np.argmax(q[s]))
+            a = int(u[1] * 8) if u[0] < eps else greedy
             _, r, term, trunc, info = env.step(a)
             s2 = info["state"]
             q[s, a] += cfg.alpha * (r + (0.0 if term else cfg.gamma * q[s2].max()) - q[s, a])
@@ -171,10 +174,13 @@ def test_explores_exactly_like_dqn_while_every_action_is_random():
 
 def test_greedy_agents_reach_the_goal_on_small_open_worlds():
     """Traditional reward, the paper's ε schedule. On 3 × 3 every agent reaches, most by the
-    shortest route (two diagonal moves), and converges within the 300 episodes. The all-zero initial table makes untried actions tie, and ties go to
-    action 0 (up): with crash-ends, a goal 3 moves away is then found by only some agents (4 of 8
-    on 4 × 4, 0 of 8 on 6 × 6 in 300 episodes, docs/qlearning.md); an optimistic q_init = R_reach
-    makes untried moves preferred, and every agent reaches on 4 × 4."""
+    shortest route (two diagonal moves), and converges within the 300 episodes. The all-zero
+    initial table makes untried actions tie. Broken at random (the default), every agent reaches
+    on 6 × 6 (20 of 20 seeds measured); broken toward action 0 (up), untried states always send
+    the agent into the top wall, and with crash-ends a goal 3 moves away is found by only some
+    agents (8 of 20 on 4 × 4) and one 5 moves away by none (0 of 20 on 6 × 6, no training success
+    at all); an optimistic q_init = R_reach makes untried moves preferred, and every agent reaches
+    on 4 × 4 again (docs/qlearning.md)."""
     rc = RewardConfig(model="traditional")
     seeds = list(range(8))
     res = BatchedQLearningTrainer(open_world(3), QLearningConfig(), seeds, reward_config=rc).run()
@@ -182,10 +188,14 @@ def test_greedy_agents_reach_the_goal_on_small_open_worlds():
     moves = np.array([len(p) - 1 for p in res.rollout.paths])
     assert (moves <= 3).all() and (moves == 2).sum() >= 6, moves
     assert (res.episodes_to_converge > 0).all()
-    opt = BatchedQLearningTrainer(open_world(4), QLearningConfig(q_init=1.0), seeds, reward_config=rc).run()
+    rand = BatchedQLearningTrainer(open_world(6), QLearningConfig(), seeds, reward_config=rc).run()
+    assert all(o is Outcome.REACHED for o in rand.rollout.outcomes)
+    first = BatchedQLearningTrainer(open_world(6), QLearningConfig(ties="first"), seeds, reward_config=rc).run()
+    assert not first.success.any() and first.outcome_counts()["reached"] == 0
+    opt = BatchedQLearningTrainer(open_world(4), QLearningConfig(q_init=1.0, ties="first"), seeds, reward_config=rc).run()
     assert all(o is Outcome.REACHED for o in opt.rollout.outcomes)
     assert all(len(p) == 4 for p in opt.rollout.paths)
-    zero = BatchedQLearningTrainer(open_world(4), QLearningConfig(), seeds, reward_config=rc).run()
+    zero = BatchedQLearningTrainer(open_world(4), QLearningConfig(ties="first"), seeds, reward_config=rc).run()
     assert 0 < zero.outcome_counts()["reached"] < 8
 
 
@@ -241,6 +251,7 @@ def test_resolved_settings_go_into_the_run_key():
     ({"hidden": "8x8"}, "hidden"),          # a network key: unknown to the tabular agent
     ({"alphas": 0.1}, "alphas"),
     ({"q_init": float("nan")}, "q_init"),
+    ({"ties": "last"}, "ties"),
     ({"eps_start": 0.05}, "eps_min"),       # ε start below its floor
     ({"episodes": 0}, "episodes"),
 ])

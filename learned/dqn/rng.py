@@ -14,8 +14,9 @@ _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _INV53 = 1.0 / float(1 << 53)
 
-#: Stream ids: exploration (ε test and random action), replay sampling, weight initialisation.
-EXPLORE, SAMPLE, INIT = 1, 2, 3
+#: Stream ids: exploration (ε test and random action), replay sampling, weight initialisation,
+#: tie-breaking among equal greedy values (the tabular learner).
+EXPLORE, SAMPLE, INIT, TIES = 1, 2, 3, 4
 
 
 def mix64(z: np.ndarray) -> np.ndarray:
