@@ -125,7 +125,7 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
     _metric_tables(L, labels, worlds, by)
     agents = [e for e in entries if e.kind == "agent"]
     if agents:
-        _training_tables(L, agents, worlds, by)
+        _training_tables(L, store, agents, worlds, by)
         _efficiency(L, agents, worlds, by)
         _curve_figures(L, store, agents, worlds, by, fig_dir, out.parent)
     _trajectory_figures(L, store, labels, worlds, by, fig_dir, out.parent)
@@ -256,24 +256,31 @@ def _metric_tables(L: list[str], labels: list[str], worlds: list[str], by: Any) 
     L.append("")
 
 
-def _training_tables(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -> None:
+def _training_tables(L: list[str], store: Store, agents: list[Entry], worlds: list[str], by: Any) -> None:
     L.append("## Training")
     L.append("")
-    L.append("| agent | world | agents | converged | episodes to converge, mean | IQM | env steps, mean | "
-             "train wall s / agent |")
-    L.append("|---|---|---|---|---|---|---|---|")
+    L.append("| agent | world | agents | found the goal in training | training episodes at the goal | converged | "
+             "episodes to converge, mean | IQM | env steps, mean | train wall s / agent |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
     for e in agents:
         for w in worlds:
             ok = _ok(by.get((e.label, w), []))
             if not ok:
                 continue
+            counts = store.success_counts(r["run_key"] for r in ok)
+            found = sum(1 for r in ok if counts.get(r["run_key"], (0, 0))[0] > 0)
+            at_goal, episodes = (sum(c[i] for c in counts.values()) for i in (0, 1))
+            at_goal_s = f"{at_goal} of {episodes} ({100 * at_goal / episodes:.2f}%)" if episodes else "—"
             conv = [r["episodes_to_converge"] for r in ok if r["episodes_to_converge"] is not None]
-            L.append(f"| {e.label} | {w} | {len(ok)} | {_pct(wilson(len(conv), len(ok)))} | "
+            L.append(f"| {e.label} | {w} | {len(ok)} | {found}/{len(ok)} | {at_goal_s} | "
+                     f"{_pct(wilson(len(conv), len(ok)))} | "
                      f"{_metric(conv, 'mean')} | {_metric(conv, 'iqm')} | "
                      f"{_metric([r['env_steps'] for r in ok], 'mean')} | "
                      f"{_metric([r['train_wall_s'] for r in ok], 'mean')} |")
     L.append("")
-    L.append("Episodes to converge: the first episode after which the moving average of episode success "
+    L.append("Found the goal in training: agents with at least one training episode that ended at the goal "
+             "(exploration included); an agent that never found it cannot have learned to reach it. "
+             "Episodes to converge: the first episode after which the moving average of episode success "
              "reaches the agent config's threshold and stays there; means are over the agents that converged.")
     L.append("")
 

@@ -304,6 +304,16 @@ class Store:
                     d[c].append(math.nan if v is None else v)
         return {k: {c: np.asarray(v, dtype=float) for c, v in d.items()} for k, d in out.items()}
 
+    def success_counts(self, keys: Iterable[str]) -> dict[str, tuple[int, int]]:
+        """(training episodes that ended at the goal, episodes) by run key, summed in SQL (the
+        reports need only these totals, not the whole curves)."""
+        out: dict[str, tuple[int, int]] = {}
+        for chunk in _chunks(list(keys), 500):
+            q = (f"SELECT run_key, COALESCE(SUM(success > 0), 0), COUNT(*) FROM curves "
+                 f"WHERE run_key IN ({','.join('?' * len(chunk))}) GROUP BY run_key")
+            out.update((k, (int(n), int(e))) for k, n, e in self.conn.execute(q, chunk))
+        return out
+
     def integrity_ok(self) -> bool:
         return self.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 

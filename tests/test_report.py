@@ -97,6 +97,10 @@ def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
         assert needle in text, needle
     # the toy agents trapped exactly when seed % 4 == 3: 2 of 8 per world
     assert "| toy cumulative | 25% [7, 59] (n=8) | 25% [7, 59] (n=8) |" in text
+    # training successes from the stored curves: the toy agent of seed s succeeds from episode conv(s) on
+    convs = [int(np.random.default_rng(s).integers(10, 30)) for s in range(8)]
+    at_goal = sum(40 - c for c in convs)
+    assert f"| toy traditional | evaltest-open | 8 | 8/8 | {at_goal} of 320 ({100 * at_goal / 320:.2f}%) |" in text
     # cumulative converges in half the episodes of traditional for the same seeds
     eff = next(line for line in text.splitlines() if line.startswith("| toy traditional | toy cumulative | evaltest-open"))
     cols = [c.strip() for c in eff.strip("|").split("|")]
