@@ -11,8 +11,13 @@
   per-planner RNG); one seed per process run, so runs with the same seed and a step budget repeat.
 - Budget: wall time (a timed termination condition) and/or a cap on collision checks, state
   validity plus motion checks (``steps``, a Python termination condition: deterministic,
-  independent of machine speed). PRM and PRM* grow their roadmap in a second thread (OMPL's
-  design), so they take a time budget only and their runs are not exactly repeatable.
+  independent of machine speed).
+- PRM and PRM*: OMPL's ``solve`` grows the roadmap in one thread while a second one checks for a
+  solution every millisecond, so where it stops depends on thread timing. Here the roadmap is
+  grown from this thread instead (OMPL's own ``growRoadmap`` / ``expandRoadmap`` in its 2:1
+  ratio, in rounds of 10 milestones or a tenth of the roadmap) and start/goal connectivity is
+  checked between rounds, so a seeded PRM run with a step budget repeats exactly too
+  (:func:`_roadmap_solve`).
 
 Planners the bindings provide are listed in :data:`OMPL_PLANNERS`; asking for another raises
 :class:`~worldgen.errors.UnknownNameError` saying the bindings lack it.
@@ -24,6 +29,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 import ompl.base as ob
 import ompl.geometric as og
@@ -48,8 +55,12 @@ OMPL_PLANNERS: dict[str, tuple[str, bool]] = {
 }
 
 
-#: planners that grow their roadmap in a second thread (not repeatable, no step budget)
-_THREADED = frozenset({"prm", "prmstar"})
+#: roadmap planners, driven round by round from this thread (see :func:`_roadmap_solve`)
+_ROADMAP = frozenset({"prm", "prmstar"})
+#: milestones grown by sampling per round (at least; a tenth of the roadmap once it is larger, so the
+#: connectivity checks between rounds cost O(roadmap) in total), then half as many by expansion
+#: (OMPL's 2:1 grow/expand time ratio)
+_ROADMAP_GROW = 10
 
 
 def available(key: str) -> bool:
@@ -89,6 +100,58 @@ def _status_name(status: Any) -> str:
     return str(status.asString()).strip().lower().replace(" ", "_")
 
 
+def _roadmap_solve(ss: og.SimpleSetup, planner: Any, si: ob.SpaceInformation, over: Callable[[], bool],
+                   stop_first: bool) -> str:
+    """Run PRM / PRM* from this thread; put the shortest roadmap path into the problem; OMPL's status name.
+
+    A ``solve`` whose termination condition is already met adds the start and goal milestones and
+    grows nothing (its solution-checking thread exits at once). Then rounds of ``growRoadmap``
+    (:data:`_ROADMAP_GROW` milestones or a tenth of the roadmap) and ``expandRoadmap`` (half as
+    many) run until ``over()``,
+    or, with ``stop_first``, until start and goal share a connected component (OMPL tags each
+    exported vertex with its component). The path is the shortest one through the final roadmap,
+    as OMPL's A* query would return.
+    """
+    ss.solve(ob.timedPlannerTerminationCondition(-1.0))
+
+    def export() -> ob.PlannerData:
+        pd = ob.PlannerData(si)
+        planner.getPlannerData(pd)
+        return pd
+
+    pd = export()
+    joined = pd.getStartVertex(0).getTag() == pd.getGoalVertex(0).getTag()
+    while not (joined and stop_first) and not over():
+        n = max(_ROADMAP_GROW, planner.milestoneCount() // 10)
+        for grow, k in ((planner.growRoadmapPtc, n), (planner.expandRoadmapPtc, n // 2)):
+            target = planner.milestoneCount() + k
+            grow(ob.PlannerTerminationCondition(lambda: over() or planner.milestoneCount() >= target))
+        pd = export()
+        joined = pd.getStartVertex(0).getTag() == pd.getGoalVertex(0).getTag()
+    if not joined:
+        return "timeout"
+    states = _shortest_roadmap_path(pd)
+    ss.getProblemDefinition().addSolutionPath(og.PathGeometric(si, states))
+    return "exact_solution"
+
+
+def _shortest_roadmap_path(pd: ob.PlannerData) -> list[Any]:
+    """States of the shortest start-goal path (Euclidean edge lengths) through an exported roadmap."""
+    n = pd.numVertices()
+    xy = np.array([[pd.getVertex(i).getState()[0], pd.getVertex(i).getState()[1]] for i in range(n)])
+    nbrs = [pd.getEdges(i) for i in range(n)]
+    rows = np.repeat(np.arange(n), [len(e) for e in nbrs])
+    cols = np.fromiter((j for e in nbrs for j in e), dtype=np.int64, count=len(rows))
+    lengths = np.hypot(*(xy[rows] - xy[cols]).T)
+    graph = csr_matrix((lengths, (rows, cols)), shape=(n, n))
+    s, g = pd.getStartIndex(0), pd.getGoalIndex(0)
+    _, pred = dijkstra(graph, indices=s, return_predecessors=True)
+    order = [g]
+    while order[-1] != s:
+        order.append(int(pred[order[-1]]))
+    return [pd.getVertex(i).getState() for i in reversed(order)]
+
+
 def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max_checks: int | None,
           settings: dict[str, float | int], simplify: bool, checker: str = "raster",
           fcl_checker: FclChecker | None = None) -> OmplRun:
@@ -106,9 +169,6 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
         raise UnknownNameError(f"OMPL planner {cls_name} is not provided by the installed ompl bindings")
     if time_s is None and max_checks is None:
         raise ParameterError("an OMPL run needs a time budget or a cap on collision checks")
-    if max_checks is not None and key in _THREADED:
-        raise ParameterError(f"OMPL's {cls_name} grows its roadmap in a second thread: it takes a time budget, "
-                             "not a step (collision-check) cap")
     if checker == "raster":
         point, seg = cw.point_free, cw.segment_free
     elif checker == "fcl":
@@ -172,9 +232,14 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
 
     fallbacks0 = cw.exact_fallbacks
     t0 = time.perf_counter()
-    status = ss.solve(ptc)
+    if key in _ROADMAP:
+        def over() -> bool:
+            return ((time_s is not None and time.perf_counter() - t0 >= time_s)
+                    or (max_checks is not None and counter[0] + mv.calls >= int(max_checks)))
+        name = _roadmap_solve(ss, planner, si, over, stop_first)
+    else:
+        name = _status_name(ss.solve(ptc))
     t_solve = time.perf_counter() - t0
-    name = _status_name(status)
     exact = bool(ss.haveExactSolutionPath())
     stats: dict[str, Any] = {"ompl_status": name, "ompl_planner": cls_name, "checker": checker}
     path = np.empty((0, 2))

@@ -13,7 +13,8 @@ is not spent searching for it). A start or goal where the disc collides raises
 
 Budget: ``time_s`` (default 1 s when neither limit is given) and/or ``steps`` = a cap on
 collision checks (state validity plus motion checks), which makes a seeded run repeatable
-whatever the machine's speed (not for PRM/PRM*, which OMPL runs in two threads).
+whatever the machine's speed (PRM and PRM* included: the adapter grows their roadmap from one
+thread, see :mod:`baselines.ompl_adapter`).
 """
 from __future__ import annotations
 

@@ -57,7 +57,6 @@ def test_step_budget_and_planner_listing(capsys: pytest.CaptureFixture[str]) -> 
     (["plan", "fig13", "--planner", "rrt", "--param", "nope=1"], "unknown parameter"),
     (["plan", "fig13", "--planner", "rrt", "--budget", "-1"], "--budget"),
     (["plan", "fig13", "--planner", "rrt", "--seed", "x"], "--seed"),
-    (["plan", "fig13", "--planner", "prm", "--steps", "100"], "time budget"),
     (["plan", "atlantis", "--planner", "rrt"], "unknown world"),
     (["plan", "fig13", "--planner", "rrt", "-o", "out.jpg"], "PNG"),
     (["plan", "fig13"], "--planner"),

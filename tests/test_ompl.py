@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import ompl.base as ob
 import pytest
 
 from baselines import ompl_adapter
@@ -48,7 +49,7 @@ def test_fcl_checker_plans_valid_paths_too() -> None:
     assert dense_path_ok(world, res.trajectory, 0.4)
 
 
-@pytest.mark.parametrize("key", ["rrt", "rrtconnect", "rrtstar"])
+@pytest.mark.parametrize("key", ["rrt", "rrtconnect", "rrtstar", "prm", "prmstar"])
 def test_a_step_budget_makes_runs_repeatable(key: str) -> None:
     world = corridor_world()
     p = OmplPlanner(key, simplify=False)
@@ -77,6 +78,39 @@ def test_timeout_is_failed_with_ompl_status() -> None:
     assert res.stats["ompl_status"] in ("timeout", "approximate_solution")
 
 
+def test_prm_out_of_checks_is_a_timeout() -> None:
+    world = corridor_world()
+    res = OmplPlanner("prm").plan(world, Budget(steps=30), seed=0)
+    assert res.outcome is Outcome.FAILED and res.stats["ompl_status"] == "timeout"
+    assert res.stats["validity_checks"] + res.stats["motion_checks"] < 30 + 30
+
+
+def test_roadmap_query_returns_the_shortest_route() -> None:
+    """Hand-made roadmap: start (0,0), goal (10,0) via (5,5) (14.1 m) or via (5,-1) (10.2 m)."""
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(-10.0)
+    bounds.setHigh(10.0)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    pd = ob.PlannerData(si)
+    ids, states = [], []  # the roadmap holds pointers: keep the states alive
+    for k, (x, y) in enumerate([(0.0, 0.0), (10.0, 0.0), (5.0, 5.0), (5.0, -1.0)]):
+        states.append(space.allocState())
+        states[-1][0], states[-1][1] = x, y
+        add = pd.addStartVertex if k == 0 else pd.addGoalVertex if k == 1 else pd.addVertex
+        ids.append(add(ob.PlannerDataVertex(states[-1])))
+    for a, b in [(0, 2), (2, 1)]:
+        pd.addEdge(ids[a], ids[b])
+        pd.addEdge(ids[b], ids[a])
+    route = lambda: [(s[0], s[1]) for s in ompl_adapter._shortest_roadmap_path(pd)]  # noqa: E731
+    assert route() == [(0.0, 0.0), (5.0, 5.0), (10.0, 0.0)]
+    for a, b in [(0, 3), (3, 1)]:
+        pd.addEdge(ids[a], ids[b])
+        pd.addEdge(ids[b], ids[a])
+    assert route() == [(0.0, 0.0), (5.0, -1.0), (10.0, 0.0)]
+
+
 def test_disc_colliding_at_the_start_is_a_clear_error() -> None:
     occ = np.zeros((8, 8), dtype=bool)
     occ[1, 0] = True
@@ -89,8 +123,6 @@ def test_adapter_reports_unknown_planners_and_bad_budgets() -> None:
     cw = ContinuousWorld.from_world(corridor_world())
     with pytest.raises(UnknownNameError, match="unknown OMPL planner"):
         ompl_adapter.solve(cw, "lazyprmstarstar", seed=0, time_s=0.1, max_checks=None, settings={}, simplify=False)
-    with pytest.raises(ParameterError, match="time budget"):
-        ompl_adapter.solve(cw, "prm", seed=0, time_s=None, max_checks=100, settings={}, simplify=False)
     with pytest.raises(ParameterError):
         ompl_adapter.solve(cw, "rrt", seed=0, time_s=None, max_checks=None, settings={}, simplify=False)
 
