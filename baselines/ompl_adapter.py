@@ -107,10 +107,11 @@ def _roadmap_solve(ss: og.SimpleSetup, planner: Any, si: ob.SpaceInformation, ov
     A ``solve`` whose termination condition is already met adds the start and goal milestones and
     grows nothing (its solution-checking thread exits at once). Then rounds of ``growRoadmap``
     (:data:`_ROADMAP_GROW` milestones or a tenth of the roadmap) and ``expandRoadmap`` (half as
-    many) run until ``over()``,
-    or, with ``stop_first``, until start and goal share a connected component (OMPL tags each
-    exported vertex with its component). The path is the shortest one through the final roadmap,
-    as OMPL's A* query would return.
+    many) run until ``over()``, or, with ``stop_first``, until start and goal share a connected
+    component (OMPL tags each exported vertex with its component). The path is the shortest one
+    through the final roadmap, as OMPL's A* query would return. (A Python termination condition
+    cannot go into OMPL's threaded ``solve``: the bindings keep the GIL, so its checker thread
+    would deadlock on it.)
     """
     ss.solve(ob.timedPlannerTerminationCondition(-1.0))
 
