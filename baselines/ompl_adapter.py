@@ -100,46 +100,42 @@ def _status_name(status: Any) -> str:
     return str(status.asString()).strip().lower().replace(" ", "_")
 
 
-def _roadmap_solve(ss: og.SimpleSetup, planner: Any, si: ob.SpaceInformation, over: Callable[[], bool],
-                   stop_first: bool) -> str:
+def _roadmap_solve(ss: og.SimpleSetup, planner: Any, si: ob.SpaceInformation,
+                   ptc: ob.PlannerTerminationCondition, stop_first: bool) -> str:
     """Run PRM / PRM* from this thread; put the shortest roadmap path into the problem; OMPL's status name.
 
     A ``solve`` whose termination condition is already met adds the start and goal milestones and
     grows nothing (its solution-checking thread exits at once). Then rounds of ``growRoadmap``
     (:data:`_ROADMAP_GROW` milestones or a tenth of the roadmap) and ``expandRoadmap`` (half as
-    many) run until ``over()``, or, with ``stop_first``, until start and goal share a connected
-    component (OMPL tags each exported vertex with its component). The path is the shortest one
-    through the final roadmap, as OMPL's A* query would return. (A Python termination condition
-    cannot go into OMPL's threaded ``solve``: the bindings keep the GIL, so its checker thread
-    would deadlock on it.)
+    many) run until the budget ``ptc`` ends, or, with ``stop_first``, until start and goal share a
+    connected component (OMPL tags each exported vertex with its component). The path is the
+    shortest one through the final roadmap, as OMPL's A* query would return. (A Python
+    termination condition cannot go into OMPL's threaded ``solve``: the bindings keep the GIL, so
+    its checker thread would deadlock on it.)
     """
     ss.solve(ob.timedPlannerTerminationCondition(-1.0))
-
-    def export() -> ob.PlannerData:
+    while True:
         pd = ob.PlannerData(si)
         planner.getPlannerData(pd)
-        return pd
-
-    pd = export()
-    joined = pd.getStartVertex(0).getTag() == pd.getGoalVertex(0).getTag()
-    while not (joined and stop_first) and not over():
+        joined = pd.getStartVertex(0).getTag() == pd.getGoalVertex(0).getTag()
+        if (joined and stop_first) or ptc():
+            break
         n = max(_ROADMAP_GROW, planner.milestoneCount() // 10)
         for grow, k in ((planner.growRoadmapPtc, n), (planner.expandRoadmapPtc, n // 2)):
             target = planner.milestoneCount() + k
-            grow(ob.PlannerTerminationCondition(lambda: over() or planner.milestoneCount() >= target))
-        pd = export()
-        joined = pd.getStartVertex(0).getTag() == pd.getGoalVertex(0).getTag()
+            grow(ob.plannerOrTerminationCondition(
+                ptc, ob.PlannerTerminationCondition(lambda: planner.milestoneCount() >= target)))
     if not joined:
         return "timeout"
-    states = _shortest_roadmap_path(pd)
-    ss.getProblemDefinition().addSolutionPath(og.PathGeometric(si, states))
+    ss.getProblemDefinition().addSolutionPath(og.PathGeometric(si, _shortest_roadmap_path(pd)))
     return "exact_solution"
 
 
 def _shortest_roadmap_path(pd: ob.PlannerData) -> list[Any]:
     """States of the shortest start-goal path (Euclidean edge lengths) through an exported roadmap."""
     n = pd.numVertices()
-    xy = np.array([[pd.getVertex(i).getState()[0], pd.getVertex(i).getState()[1]] for i in range(n)])
+    states = [pd.getVertex(i).getState() for i in range(n)]
+    xy = np.array([[st[0], st[1]] for st in states])
     nbrs = [pd.getEdges(i) for i in range(n)]
     rows = np.repeat(np.arange(n), [len(e) for e in nbrs])
     cols = np.fromiter((j for e in nbrs for j in e), dtype=np.int64, count=len(rows))
@@ -150,7 +146,7 @@ def _shortest_roadmap_path(pd: ob.PlannerData) -> list[Any]:
     order = [g]
     while order[-1] != s:
         order.append(int(pred[order[-1]]))
-    return [pd.getVertex(i).getState() for i in reversed(order)]
+    return [states[i] for i in reversed(order)]
 
 
 def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max_checks: int | None,
@@ -234,10 +230,7 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
     fallbacks0 = cw.exact_fallbacks
     t0 = time.perf_counter()
     if key in _ROADMAP:
-        def over() -> bool:
-            return ((time_s is not None and time.perf_counter() - t0 >= time_s)
-                    or (max_checks is not None and counter[0] + mv.calls >= int(max_checks)))
-        name = _roadmap_solve(ss, planner, si, over, stop_first)
+        name = _roadmap_solve(ss, planner, si, ptc, stop_first)
     else:
         name = _status_name(ss.solve(ptc))
     t_solve = time.perf_counter() - t0
