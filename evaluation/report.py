@@ -31,7 +31,8 @@ import numpy as np
 from worldgen.errors import TrapbenchError, UnknownNameError
 
 from . import figures
-from .experiment import Entry, parse_experiment, run_key
+from .experiment import Entry
+from .planned import Planned, experiment_run_keys, planned_runs
 from .stats import Interval, bootstrap_ci, iqm, wilson
 from .store import Store, environment
 
@@ -48,34 +49,6 @@ PAPER_EFFICIENCY_GAIN = 0.308
 OUTCOMES = ("reached", "trapped", "crashed", "failed")
 
 
-@dataclass
-class Planned:
-    entry: Entry
-    world: str
-    seed: int
-    key: str | None          # None when the world never ran (no hash known)
-
-
-def planned_runs(store: Store, name: str) -> tuple[Any, list[Planned]]:
-    """The stored experiment's parsed config and every run it expands to, with its store key."""
-    rec = store.experiment(name)
-    if rec is None:
-        raise UnknownNameError(f"no experiment {name!r} in {store.path}")
-    exp = parse_experiment(rec["source"], rec["origin"] or name)
-    skipped = {n.split(":", 1)[0] for n in rec["notes"]}
-    exp.entries = [e for e in exp.entries if e.label not in skipped]
-    exp.skipped = list(rec["notes"])
-    hashes = dict(rec["world_hashes"])  # the world content each spec had when the experiment last ran
-    out = []
-    for e in exp.entries:
-        for w in e.worlds:
-            for s in e.seeds:
-                out.append(Planned(e, w, s, run_key(e, w, hashes[w], s) if w in hashes else None))
-    return exp, out
-
-
-def experiment_run_keys(store: Store, name: str) -> list[str]:
-    return [p.key for p in planned_runs(store, name)[1] if p.key]
 
 
 def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:

@@ -31,9 +31,13 @@ Schema (version :data:`SCHEMA_VERSION`)::
          wall_s REAL, started_at REAL, finished_at REAL,
          versions TEXT,                               -- JSON: trapbench, python, numpy, torch, ompl
          git_rev TEXT, host TEXT)
-    curves(run_key TEXT, episode INTEGER,             -- learning curve of an agent run, one row an episode
-           ret REAL, success INTEGER, steps INTEGER, epsilon REAL,
-           PRIMARY KEY (run_key, episode))
+    curves(run_key TEXT PRIMARY KEY,                  -- learning curve of an agent run, one row a run
+           episodes INTEGER, successes INTEGER,       -- episodes, and those that ended at the goal
+           data BLOB)                                 -- named columns, packed by evaluation.curve_codec
+
+Schema 1 kept one ``curves`` row per training episode (``ret``, ``success``, ``steps``,
+``epsilon``); opening a schema-1 store migrates it in place, in one transaction, keeping every
+value bit for bit (:func:`migrate`), then compacts the file.
 
 Safety: every cell's rows (and curves) are written in one transaction by the single writer (the
 runner's main process). SQLite's WAL journal makes each commit atomic, so a process killed at any
@@ -44,6 +48,7 @@ cut, never consistency. Readers (reports) do not block the writer.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 import os
@@ -63,7 +68,11 @@ import numpy as np
 from worldgen.errors import FileFormatError
 from worldgen.planning import _jsonable
 
-SCHEMA_VERSION = 1
+from . import curve_codec
+
+SCHEMA_VERSION = 2
+#: Small pages: most rows are short (a run, a curve blob of a few KB), so 1 KiB pages waste less.
+PAGE_SIZE = 1024
 
 _RUN_COLUMNS = (
     "run_key", "experiment", "cell_key", "config_hash", "world", "world_hash", "kind", "planner", "label",
@@ -84,9 +93,8 @@ CREATE TABLE IF NOT EXISTS runs ({", ".join(
          else " BLOB" if c == "trajectory" else " TEXT") for c in _RUN_COLUMNS)});
 CREATE INDEX IF NOT EXISTS runs_cell ON runs (cell_key);
 CREATE INDEX IF NOT EXISTS runs_experiment ON runs (experiment);
-CREATE TABLE IF NOT EXISTS curves (run_key TEXT, episode INTEGER, ret REAL, success INTEGER, steps INTEGER,
-                                   epsilon REAL, PRIMARY KEY (run_key, episode)) WITHOUT ROWID;
 """
+_CURVES_V2 = "CREATE TABLE IF NOT EXISTS {name} (run_key TEXT PRIMARY KEY, episodes INTEGER, successes INTEGER, data BLOB)"
 
 CURVE_KEYS = ("return", "success", "steps", "epsilon")
 
@@ -160,29 +168,169 @@ def _num(v: Any) -> Any:
     return v
 
 
-class Store:
-    """The results store at ``path`` (created if missing)."""
+def _stored_column(name: str, values: Any, n: int) -> np.ndarray:
+    """A curve column as schema 1 stored it: padded to ``n`` with NaN, non-finite values missing,
+    and the integer columns (``success``, ``steps``) truncated to integers."""
+    v = np.full(n, np.nan)
+    a = np.asarray(values, dtype=float).reshape(-1)
+    v[:a.size] = a
+    v[~np.isfinite(v)] = np.nan
+    if name in ("success", "steps"):
+        v = np.trunc(v)
+    return v
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+
+def curve_row(run_key: str, curve: dict[str, Any]) -> tuple[str, int, int, bytes]:
+    """The ``curves`` row of one run: key, episodes, episodes that ended at the goal, packed blob.
+    The four schema-1 columns always come first (NaN when the trainer did not record one)."""
+    n = max(len(np.asarray(v).reshape(-1)) for v in curve.values())
+    names = list(CURVE_KEYS) + [k for k in curve if k not in CURVE_KEYS]
+    cols = {k: _stored_column(k, curve.get(k, ()), n) for k in names}
+    successes = int(np.count_nonzero(cols["success"] > 0))
+    return run_key, n, successes, curve_codec.encode(cols)
+
+
+def _repo_root() -> Path:
+    return Path(__file__).resolve().parent.parent
+
+
+def portable_origin(origin: str | None) -> str | None:
+    """An experiment's origin as stored: a preset name as is; a file path relative to the
+    repository when the file lies inside it, else the bare file name (never a machine path).
+    Schema-1 records that name a vanished absolute path are mapped to the file of the same name
+    under ``reports/configs/`` when the repository has one."""
+    if not origin or origin.startswith("preset ") or origin.startswith("<"):
+        return origin
+    p = Path(origin)
+    root = _repo_root()
+    try:
+        full = p.resolve() if p.is_absolute() or p.exists() else None
+    except OSError:
+        full = None
+    if full is not None and full.is_relative_to(root):
+        return full.relative_to(root).as_posix()
+    if not p.is_absolute():
+        return p.as_posix()
+    parts = p.parts
+    if "reports" in parts and (root / Path(*parts[parts.index("reports"):])).exists():
+        return Path(*parts[parts.index("reports"):]).as_posix()
+    return p.name
+
+
+def _pack_v1_rows(rows: Iterable[tuple[Any, ...]]) -> Iterator[tuple[str, int, int, bytes]]:
+    """Schema-1 curve rows ``(run_key, episode, ret, success, steps, epsilon)`` sorted by key and
+    episode, packed into one schema-2 row per run (NULL read as NaN, as schema 1's reader did; an
+    ``episode`` column is kept only where the episode numbers are not 0, 1, 2, ...)."""
+    key, vals, episodes = None, [], []
+
+    def pack() -> tuple[str, int, int, bytes]:
+        a = np.array(vals, dtype=float)
+        curve = dict(zip(CURVE_KEYS, a.T))
+        if not np.array_equal(np.asarray(episodes), np.arange(len(episodes))):
+            curve["episode"] = np.asarray(episodes, dtype=float)
+        return curve_row(key, curve)
+
+    for run_key, episode, *row in rows:
+        if run_key != key:
+            if vals:
+                yield pack()
+            key, vals, episodes = run_key, [], []
+        vals.append([np.nan if v is None else v for v in row])
+        episodes.append(episode)
+    if vals:
+        yield pack()
+
+
+def migrate(conn: sqlite3.Connection) -> None:
+    """Migrate a schema-1 store to schema 2 in one transaction: one packed curve row per run (every
+    value bit for bit), portable experiment origins, then VACUUM into 1 KiB pages."""
+    with conn:
+        conn.execute(_CURVES_V2.format(name="curves_v2"))
+        rows = conn.execute("SELECT run_key, episode, ret, success, steps, epsilon FROM curves "
+                            "ORDER BY run_key, episode")
+        packed = _pack_v1_rows(rows)
+        while batch := list(itertools.islice(packed, 500)):
+            conn.executemany("INSERT INTO curves_v2 VALUES (?, ?, ?, ?)", batch)
+        conn.execute("DROP TABLE curves")
+        conn.execute("ALTER TABLE curves_v2 RENAME TO curves")
+        for name, origin in conn.execute("SELECT name, origin FROM experiments").fetchall():
+            if portable_origin(origin) != origin:
+                conn.execute("UPDATE experiments SET origin = ? WHERE name = ?", (portable_origin(origin), name))
+        conn.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
+    compact(conn)
+
+
+def compact(conn: sqlite3.Connection) -> None:
+    """Rewrite the file without free pages, in :data:`PAGE_SIZE` pages (WAL mode cannot change the
+    page size, so VACUUM runs in rollback-journal mode and WAL is restored after)."""
+    conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.execute("PRAGMA journal_mode=DELETE")
+    conn.execute(f"PRAGMA page_size={PAGE_SIZE}")
+    conn.execute("VACUUM")
+    conn.execute("PRAGMA journal_mode=WAL")
+
+
+class Store:
+    """The results store at ``path`` (created if missing; a schema-1 store is migrated on opening)."""
+
+    def __init__(self, path: str | os.PathLike[str], *, read_only: bool = False) -> None:
         self.path = Path(path)
+        self.read_only = read_only
+        if read_only:
+            self._open_read_only()
+            return
         if self.path.parent and not self.path.parent.exists():
             self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
+            fresh = not self.path.exists() or self.path.stat().st_size == 0
             self.conn = sqlite3.connect(self.path, timeout=30.0)
+            if fresh:
+                self.conn.execute(f"PRAGMA page_size={PAGE_SIZE}")
             self.conn.execute("PRAGMA journal_mode=WAL")
             self.conn.execute("PRAGMA synchronous=NORMAL")
             self.conn.execute("PRAGMA busy_timeout=30000")
+            version = self.version = self._schema_version()
+            if version == 1:
+                migrate(self.conn)
+            elif version is not None and version != SCHEMA_VERSION:
+                raise FileFormatError(self.path, None, f"results store schema version {version}, "
+                                                       f"this trapbench migrates version 1 and writes version {SCHEMA_VERSION}")
             with self.conn:
                 self.conn.executescript(_SCHEMA)
-                row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
-                if row is None:
+                self.conn.execute(_CURVES_V2.format(name="curves"))
+                if version is None:
                     self.conn.execute("INSERT INTO meta VALUES ('schema_version', ?), ('created', ?)",
                                       (str(SCHEMA_VERSION), str(time.time())))
-                elif int(row[0]) != SCHEMA_VERSION:
-                    raise FileFormatError(self.path, None, f"results store schema version {row[0]}, "
-                                                           f"this trapbench writes version {SCHEMA_VERSION}")
+            self.version = SCHEMA_VERSION
         except sqlite3.DatabaseError as exc:
             raise FileFormatError(self.path, None, f"not a usable results store: {exc}") from None
+
+    def _open_read_only(self) -> None:
+        """Open without writing anything (no migration, no schema): for merge inputs and reading a
+        schema-1 store as it is."""
+        if not self.path.is_file():
+            raise FileFormatError(self.path, None, "results store not found")
+        try:
+            self.conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+            self.version = self._schema_version()
+        except sqlite3.DatabaseError as exc:
+            raise FileFormatError(self.path, None, f"not a usable results store: {exc}") from None
+        if self.version not in (1, SCHEMA_VERSION):
+            raise FileFormatError(self.path, None, f"results store schema version {self.version}, "
+                                                   f"this trapbench reads version 1 and version {SCHEMA_VERSION}")
+
+    def _schema_version(self) -> int | None:
+        """The stored schema version, or None for an empty file."""
+        has_meta = self.conn.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
+        if not has_meta:
+            return None
+        row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+        if row is None:
+            return None
+        try:
+            return int(row[0])
+        except ValueError:
+            raise FileFormatError(self.path, None, f"results store schema version {row[0]!r} is not a number") from None
 
     def close(self) -> None:
         self.conn.close()
@@ -204,14 +352,14 @@ class Store:
                 "INSERT INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET "
                 "config_hash=excluded.config_hash, source=excluded.source, origin=excluded.origin, "
                 "last_run=excluded.last_run, notes=excluded.notes, world_hashes=excluded.world_hashes",
-                (name, config_hash, source, origin, now, now, json.dumps(list(notes or [])),
+                (name, config_hash, source, portable_origin(origin), now, now, json.dumps(list(notes or [])),
                  json.dumps(dict(world_hashes or {}), sort_keys=True)))
 
     def put_runs(self, records: Iterable[Any], experiment: str, config_hashes: dict[str, str] | None = None,
                  env: dict[str, Any] | None = None) -> int:
         """Write scored runs (:class:`evaluation.harness.RunRecord`) and their curves in one transaction."""
         env = env or environment()
-        rows, curve_rows, keys = [], [], []
+        rows, curve_rows = [], []
         for r in records:
             cfg_hash = (config_hashes or {}).get(r.run_key)
             row = {
@@ -229,20 +377,13 @@ class Store:
                 "git_rev": env["git_rev"], "host": env["host"],
             }
             rows.append(tuple(_num(row[c]) for c in _RUN_COLUMNS))
-            keys.append((r.run_key,))
             if r.curve:
-                n = max(len(v) for v in r.curve.values())
-                cols = [np.asarray(r.curve.get(k, np.full(n, np.nan)), dtype=float) for k in CURVE_KEYS]
-                for ep in range(n):
-                    vals = [c[ep] if ep < len(c) else math.nan for c in cols]
-                    curve_rows.append((r.run_key, ep, _num(vals[0]),
-                                       None if not math.isfinite(vals[1]) else int(vals[1]),
-                                       None if not math.isfinite(vals[2]) else int(vals[2]), _num(vals[3])))
+                curve_rows.append(curve_row(r.run_key, r.curve))
         with self.conn:
             self.conn.executemany(f"INSERT OR REPLACE INTO runs ({', '.join(_RUN_COLUMNS)}) VALUES "
                                   f"({', '.join('?' * len(_RUN_COLUMNS))})", rows)
-            self.conn.executemany("DELETE FROM curves WHERE run_key = ?", keys)
-            self.conn.executemany("INSERT INTO curves VALUES (?, ?, ?, ?, ?, ?)", curve_rows)
+            self.conn.executemany("DELETE FROM curves WHERE run_key = ?", [(r[0],) for r in rows])
+            self.conn.executemany("INSERT INTO curves VALUES (?, ?, ?, ?)", curve_rows)
         return len(rows)
 
     # -- reading ------------------------------------------------------------------------------
@@ -292,27 +433,46 @@ class Store:
         out.sort(key=lambda d: (d["label"] or "", d["world"] or "", d["seed"]))
         return out
 
-    def curves(self, keys: Iterable[str]) -> dict[str, dict[str, np.ndarray]]:
-        """Learning curves by run key: arrays ``return``, ``success``, ``steps``, ``epsilon`` over episodes."""
-        out: dict[str, dict[str, list[Any]]] = {}
+    def curve_rows(self, keys: Iterable[str]) -> Iterator[tuple[str, int, int, bytes]]:
+        """Schema-2 ``curves`` rows (key, episodes, successes, blob) of ``keys`` that have a curve; a
+        schema-1 store opened read-only is packed on the fly, exactly as :func:`migrate` packs it."""
         for chunk in _chunks(list(keys), 500):
-            q = (f"SELECT run_key, episode, ret, success, steps, epsilon FROM curves "
-                 f"WHERE run_key IN ({','.join('?' * len(chunk))}) ORDER BY run_key, episode")
-            for k, _ep, *vals in self.conn.execute(q, chunk):
-                d = out.setdefault(k, {c: [] for c in CURVE_KEYS})
-                for c, v in zip(CURVE_KEYS, vals):
-                    d[c].append(math.nan if v is None else v)
-        return {k: {c: np.asarray(v, dtype=float) for c, v in d.items()} for k, d in out.items()}
+            marks = ",".join("?" * len(chunk))
+            if self.version == 1:
+                q = (f"SELECT run_key, episode, ret, success, steps, epsilon FROM curves "
+                     f"WHERE run_key IN ({marks}) ORDER BY run_key, episode")
+                yield from _pack_v1_rows(self.conn.execute(q, chunk))
+            else:
+                yield from self.conn.execute(f"SELECT run_key, episodes, successes, data FROM curves "
+                                             f"WHERE run_key IN ({marks})", chunk)
+
+    def curves(self, keys: Iterable[str]) -> dict[str, dict[str, np.ndarray]]:
+        """Learning curves by run key: float arrays over episodes, ``return``, ``success``, ``steps``,
+        ``epsilon`` and whatever other columns the trainer recorded (NaN where a value is missing)."""
+        return {k: curve_codec.decode(blob) for k, _n, _s, blob in self.curve_rows(keys)}
 
     def success_counts(self, keys: Iterable[str]) -> dict[str, tuple[int, int]]:
-        """(training episodes that ended at the goal, episodes) by run key, summed in SQL (the
-        reports need only these totals, not the whole curves)."""
+        """(training episodes that ended at the goal, episodes) by run key, read from the curve rows'
+        totals (the reports need only these, not the whole curves)."""
+        if self.version == 1:
+            return {k: (s, n) for k, n, s, _b in self.curve_rows(keys)}
         out: dict[str, tuple[int, int]] = {}
         for chunk in _chunks(list(keys), 500):
-            q = (f"SELECT run_key, COALESCE(SUM(success > 0), 0), COUNT(*) FROM curves "
-                 f"WHERE run_key IN ({','.join('?' * len(chunk))}) GROUP BY run_key")
+            q = f"SELECT run_key, successes, episodes FROM curves WHERE run_key IN ({','.join('?' * len(chunk))})"
             out.update((k, (int(n), int(e))) for k, n, e in self.conn.execute(q, chunk))
         return out
+
+    def size_info(self) -> dict[str, int]:
+        """File size (bytes, with the WAL), run rows, curve rows and packed curve bytes."""
+        wal = self.path.with_name(self.path.name + "-wal")
+        size = self.path.stat().st_size + (wal.stat().st_size if wal.exists() else 0)
+        runs = self.conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        if self.version == 1:
+            curves, curve_bytes = self.conn.execute("SELECT COUNT(DISTINCT run_key), 0 FROM curves").fetchone()
+        else:
+            curves, curve_bytes = self.conn.execute("SELECT COUNT(*), COALESCE(SUM(LENGTH(data)), 0) "
+                                                    "FROM curves").fetchone()
+        return {"file_bytes": size, "runs": int(runs), "curves": int(curves), "curve_bytes": int(curve_bytes)}
 
     def integrity_ok(self) -> bool:
         return self.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"

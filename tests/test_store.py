@@ -52,7 +52,7 @@ def test_round_trip_and_done_keys(tmp_path: Path) -> None:
         # an error row is replaced by its successful retry, curves are replaced not duplicated
         s.put_runs([_rec("k3", 2), _rec("k4", 3, curve=True)], "e")
         assert s.done_keys(["k3"]) == {"k3"}
-        assert s.conn.execute("SELECT COUNT(*) FROM curves").fetchone()[0] == 3
+        assert s.conn.execute("SELECT COUNT(*), SUM(episodes) FROM curves").fetchone() == (1, 3)
         assert s.integrity_ok()
 
 

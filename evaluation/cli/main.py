@@ -16,7 +16,7 @@ from worldgen.errors import TrapbenchError
 from .console import err_console
 
 #: Command modules, in the order their commands appear in ``--help``.
-COMMAND_MODULES = ("worlds", "plan", "scen", "train", "run", "report")
+COMMAND_MODULES = ("worlds", "plan", "scen", "train", "run", "report", "store")
 
 
 class _Parser(argparse.ArgumentParser):
