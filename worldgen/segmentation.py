@@ -62,9 +62,15 @@ _TILE_STRUCTURE = np.zeros((3, 3, 3), dtype=bool)
 _TILE_STRUCTURE[1] = ndimage.generate_binary_structure(2, 1)
 
 
+NODES = ("paper", "components")
+
+
 @dataclass(frozen=True)
 class SegmentationParams:
-    """Region side ``region`` (the paper's N, default 6) and parts per side ``parts`` (λ, default 2).
+    """Region side ``region`` (the paper's N, default 6), parts per side ``parts`` (λ, default 2)
+    and what a border-graph node is, ``nodes``: ``"paper"`` (Algorithm 1: a part is one node) or
+    ``"components"`` (a part's free cells split into the pieces connected inside both regions that
+    hold it, each piece one node; see the module docstring).
 
     A region's side has ``region - 1`` cells of its own (corners go to one side), so ``parts`` may
     be at most ``region - 1``.
@@ -72,8 +78,11 @@ class SegmentationParams:
 
     region: int = 6
     parts: int = 2
+    nodes: str = "paper"
 
     def __post_init__(self) -> None:
+        if self.nodes not in NODES:
+            raise ParameterError(f"segmentation nodes={self.nodes!r}: expected one of {', '.join(NODES)}")
         for name in ("region", "parts"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
@@ -88,19 +97,22 @@ class SegmentationParams:
                                  f"({self.region - 1} cells for N={self.region})")
 
     @classmethod
-    def from_metadata(cls, metadata: dict | None, region: int | None = None, parts: int | None = None) -> "SegmentationParams":
+    def from_metadata(cls, metadata: dict | None, region: int | None = None, parts: int | None = None,
+                      nodes: str | None = None) -> "SegmentationParams":
         """Parameters from explicit values, else a world's ``metadata["segmentation"]``, else the defaults."""
         meta = (metadata or {}).get("segmentation") or {}
         if not isinstance(meta, dict):
             meta = {}
         d = cls()
         return cls(region=region if region is not None else meta.get("region", d.region),
-                   parts=parts if parts is not None else meta.get("parts", d.parts))
+                   parts=parts if parts is not None else meta.get("parts", d.parts),
+                   nodes=nodes if nodes is not None else meta.get("nodes", d.nodes))
 
 
 @dataclass(frozen=True)
 class BorderPart:
-    """One ordered border of a region: its index ``k`` (clockwise, 0-based), global node id, cells (K, 2) in clockwise order."""
+    """One ordered border of a region: its index ``k`` (clockwise, 0-based), global part id (the
+    node id under ``nodes="paper"``), cells (K, 2) in clockwise order."""
 
     index: int
     node: int
@@ -227,8 +239,8 @@ class EntryMultiplier:
         valid_entry = (entry >= 0) & (entry < seg.num_nodes)
         e = np.where(valid_entry, entry, 0)
         for slot in range(2):
-            i = seg._node_regions[e, slot]
-            j = seg._node_index[e, slot]
+            i = seg._part_regions[e, slot]
+            j = seg._part_index[e, slot]
             ok = valid_entry & (i >= 0)
             ii = np.where(ok, i, 0)
             u = r - seg._r0[ii]
@@ -244,10 +256,13 @@ class Segmentation:
     """Region segmentation of one occupancy grid: regions, connectivity tables, border graph.
 
     Attributes: ``params``, ``shape`` (H, W), ``grid_shape`` (Rr, Rc), ``num_regions``,
-    ``num_nodes``, ``table`` ((num_regions, 4λ, 4λ) uint8, the whole C(i, j, k)), ``connectivity``
-    (the same as a list of per-region matrices), ``node_of`` ((num_regions, 4λ) global node of each
-    border), ``regions`` (lazy list of :class:`Region`), ``border_graph`` (symmetric scipy CSR
-    adjacency over nodes) and ``goal`` (the goal given to :func:`segment`, if any).
+    ``num_parts``, ``num_nodes`` (= ``num_parts`` under ``paper``, the number of pieces under
+    ``components``), ``table`` ((num_regions, 4λ, 4λ) uint8, the whole C(i, j, k) of Algorithm 1,
+    the same in both modes), ``connectivity`` (the same as a list of per-region matrices),
+    ``node_of`` ((num_regions, 4λ) global part id of each border: its node under ``paper``; under
+    ``components`` :meth:`part_nodes` gives its pieces), ``regions`` (lazy list of :class:`Region`,
+    whose ``BorderPart.node`` is the part id), ``border_graph`` (symmetric scipy CSR adjacency over
+    nodes) and ``goal`` (the goal given to :func:`segment`, if any).
     """
 
     def __init__(self, occ: np.ndarray, params: SegmentationParams, goal: Cell | None = None) -> None:
@@ -266,7 +281,7 @@ class Segmentation:
         self.grid_shape = (Rr, Rc)
         K = Rr * Rc
         self.num_regions = K
-        self.num_nodes = (Rr + 1) * Rc * lam + Rr * (Rc + 1) * lam
+        self.num_parts = (Rr + 1) * Rc * lam + Rr * (Rc + 1) * lam
         self._hn = (Rr + 1) * Rc * lam
         a, b = np.divmod(np.arange(K), Rc)
         self._a, self._b = a, b
@@ -325,26 +340,27 @@ class Segmentation:
         self.node_of = np.where(side == 0, hnode(A, B),
                        np.where(side == 1, vnode(A, B + 1),
                        np.where(side == 2, hnode(A + 1, B), vnode(A, B)))).astype(np.int64)
-        # Reverse map: each node is a border of at most two regions.
-        flat_nodes = self.node_of.ravel()
-        order = np.argsort(flat_nodes, kind="stable")
-        sn = flat_nodes[order]
+        # Reverse map: each part is a border of at most two regions.
+        flat_parts = self.node_of.ravel()
+        order = np.argsort(flat_parts, kind="stable")
+        sn = flat_parts[order]
         first = np.ones(len(sn), dtype=bool)
         first[1:] = sn[1:] != sn[:-1]
         slot = np.where(first, 0, 1)
-        self._node_regions = np.full((self.num_nodes, 2), -1, dtype=np.int64)
-        self._node_index = np.zeros((self.num_nodes, 2), dtype=np.int64)
-        self._node_regions[sn, slot] = order // nb
-        self._node_index[sn, slot] = order % nb
+        self._part_regions = np.full((self.num_parts, 2), -1, dtype=np.int64)
+        self._part_index = np.zeros((self.num_parts, 2), dtype=np.int64)
+        self._part_regions[sn, slot] = order // nb
+        self._part_index[sn, slot] = order % nb
 
-        # Border graph: C = 1 pairs inside regions, plus nodes sharing a free cell.
-        ri, j, k = np.nonzero(np.triu(table, 1))
-        eu, ev = [self.node_of[ri, j]], [self.node_of[ri, k]]
-        cu, cv = self._shared_cell_edges()
-        eu.append(cu)
-        ev.append(cv)
-        u = np.concatenate(eu)
-        v = np.concatenate(ev)
+        if params.nodes == "paper":
+            # Border graph: C = 1 pairs inside regions, plus nodes sharing a free cell.
+            self.num_nodes = self.num_parts
+            ri, j, k = np.nonzero(np.triu(table, 1))
+            cu, cv = self._shared_cell_edges()
+            u = np.concatenate([self.node_of[ri, j], cu])
+            v = np.concatenate([self.node_of[ri, k], cv])
+        else:
+            u, v = self._build_pieces()
         self._edges = (u, v)
         ones = np.ones(2 * len(u), dtype=np.int8)
         g = sparse.coo_matrix((ones, (np.concatenate([u, v]), np.concatenate([v, u]))),
@@ -355,6 +371,104 @@ class Segmentation:
         self._mult_cache: dict[Cell, np.ndarray] = {}
         if goal is not None:
             self.multiplier(goal)
+
+    # ------------------------------------------------------------------------------ pieces (components)
+    def _build_pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Split every part's free cells into pieces; return the border graph's edges over pieces.
+
+        A piece is the set of a part's free cells that share their component label in each region
+        holding the part (the intersection of the two regions' partitions for a shared part), so
+        every piece is connected inside every region it borders. Two pieces are joined when they
+        share a component label in a region (connected inside it), or hold the same free cell.
+        """
+        H, W = self.shape
+        N = self.params.region
+        lab = self._labels
+        part_l, cell_l, l0_l = [], [], []
+        for ci, pat in enumerate(self._patterns):
+            regs = np.flatnonzero(self._class == ci)
+            u, v = pat.order_uv[:, 0], pat.order_uv[:, 1]
+            part = self.node_of[regs][:, pat.order_k]                          # (n_regs, P)
+            lv = lab[regs][:, u, v]
+            keep = (self._part_regions[part, 0] == regs[:, None]) & (lv > 0)  # each cell once: slot 0
+            flat = (self._r0[regs][:, None] + u) * W + self._c0[regs][:, None] + v
+            part_l.append(part[keep])
+            cell_l.append(flat[keep])
+            l0_l.append(lv[keep])
+        part, cell, l0 = (np.concatenate(x).astype(np.int64) for x in (part_l, cell_l, l0_l))
+        i1 = self._part_regions[part, 1]
+        ii = np.maximum(i1, 0)
+        r, c = np.divmod(cell, W)
+        l1 = np.where(i1 >= 0, lab[ii, np.clip(r - self._r0[ii], 0, N - 1), np.clip(c - self._c0[ii], 0, N - 1)], 0)
+        l1 = l1.astype(np.int64)
+        o = np.lexsort((cell, l1, l0, part))
+        part, cell, l0, l1 = part[o], cell[o], l0[o], l1[o]
+        new = np.ones(len(part), dtype=bool)
+        new[1:] = (part[1:] != part[:-1]) | (l0[1:] != l0[:-1]) | (l1[1:] != l1[:-1])
+        group = np.cumsum(new) - 1
+        starts = np.flatnonzero(new)
+        # Pieces numbered by part, then by their first cell (row-major).
+        rank = np.lexsort((cell[starts], part[starts]))
+        piece_of_group = np.empty(len(starts), dtype=np.int64)
+        piece_of_group[rank] = np.arange(len(starts))
+        piece = piece_of_group[group]
+        G = len(starts)
+        self.num_nodes = G
+        self._piece_part = part[starts][rank]
+        self._piece_lab = np.stack([l0[starts][rank], l1[starts][rank]], axis=1)   # (G, 2), 0: no 2nd region
+        o = np.lexsort((cell, piece))
+        self._piece_cells = cell[o]
+        self._piece_ptr = np.searchsorted(piece[o], np.arange(G + 1))
+        self._part_ptr = np.searchsorted(self._piece_part, np.arange(self.num_parts + 1))
+        # Label -> pieces holding it (labels are global, so one label is one region's component).
+        pl = self._piece_lab.ravel()
+        pn = np.repeat(np.arange(G), 2)
+        keep = pl > 0
+        pl, pn = pl[keep], pn[keep]
+        o = np.lexsort((pn, pl))
+        self._lp_lab, self._lp_piece = pl[o], pn[o]
+        eu, ev = [], []
+        d = 1
+        while d < len(self._lp_lab):
+            same = self._lp_lab[d:] == self._lp_lab[:-d]
+            if not same.any():
+                break
+            eu.append(self._lp_piece[:-d][same])
+            ev.append(self._lp_piece[d:][same])
+            d += 1
+        oc = np.argsort(self._piece_cells, kind="stable")
+        sc = self._piece_cells[oc]
+        pc = np.repeat(np.arange(G), np.diff(self._piece_ptr))[oc]
+        dup = sc[1:] == sc[:-1]
+        eu.append(pc[:-1][dup])
+        ev.append(pc[1:][dup])
+        return np.concatenate(eu), np.concatenate(ev)
+
+    def _label_nodes(self, labels: np.ndarray) -> np.ndarray:
+        """Pieces (components mode) holding any of the component ``labels``."""
+        lo = np.searchsorted(self._lp_lab, labels, side="left")
+        hi = np.searchsorted(self._lp_lab, labels, side="right")
+        if not len(lo):
+            return np.zeros(0, dtype=np.int64)
+        return np.unique(np.concatenate([self._lp_piece[a:b] for a, b in zip(lo.tolist(), hi.tolist())]))
+
+    def node_part(self, node: int) -> int:
+        """The border part (id as in :attr:`node_of`) a node belongs to (itself under ``paper``)."""
+        self._check_node(node)
+        return node if self.params.nodes == "paper" else int(self._piece_part[node])
+
+    def part_nodes(self, part: int) -> list[int]:
+        """The nodes of border part ``part``: ``[part]`` under ``paper``, its pieces under
+        ``components`` (none for a part without free cells)."""
+        if not 0 <= part < self.num_parts:
+            raise ParameterError(f"border part {part} out of range 0..{self.num_parts - 1}")
+        if self.params.nodes == "paper":
+            return [part]
+        return list(range(int(self._part_ptr[part]), int(self._part_ptr[part + 1])))
+
+    def _check_node(self, node: int) -> None:
+        if not 0 <= node < self.num_nodes:
+            raise ParameterError(f"border-graph node {node} out of range 0..{self.num_nodes - 1}")
 
     # ----------------------------------------------------------------------------------- geometry
     def _shared_cell_edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -442,10 +556,19 @@ class Segmentation:
         return list(self.table)
 
     def node_cells(self, node: int) -> np.ndarray:
-        """Cells (K, 2) of border-part node ``node``, sorted by (row, col); empty for an empty part."""
-        if not 0 <= node < self.num_nodes:
-            raise ParameterError(f"border-part node {node} out of range 0..{self.num_nodes - 1}")
-        i, k = int(self._node_regions[node, 0]), int(self._node_index[node, 0])
+        """Cells (K, 2) of border-graph node ``node``, sorted by (row, col): the whole part under
+        ``paper`` (empty for an empty part), the piece's free cells under ``components``."""
+        self._check_node(node)
+        if self.params.nodes == "components":
+            flat = self._piece_cells[self._piece_ptr[node]:self._piece_ptr[node + 1]]
+            return np.stack(np.divmod(flat, self.shape[1]), axis=1)
+        return self.part_cells(node)
+
+    def part_cells(self, part: int) -> np.ndarray:
+        """Cells (K, 2) of border part ``part`` (free or not), sorted by (row, col)."""
+        if not 0 <= part < self.num_parts:
+            raise ParameterError(f"border part {part} out of range 0..{self.num_parts - 1}")
+        i, k = int(self._part_regions[part, 0]), int(self._part_index[part, 0])
         if i < 0:
             return np.zeros((0, 2), dtype=np.int64)
         bmap = self._bmaps[self._class[i]]
@@ -453,9 +576,10 @@ class Segmentation:
         return uv + np.array([self._r0[i], self._c0[i]])
 
     def node_regions(self, node: int) -> list[tuple[int, int]]:
-        """(region id, border index) pairs of ``node`` (one or two)."""
-        return [(int(self._node_regions[node, s]), int(self._node_index[node, s]))
-                for s in range(2) if self._node_regions[node, s] >= 0]
+        """(region id, border index) pairs of ``node``'s part (one or two)."""
+        p = self.node_part(node)
+        return [(int(self._part_regions[p, s]), int(self._part_index[p, s]))
+                for s in range(2) if self._part_regions[p, s] >= 0]
 
     # ------------------------------------------------------------------------- cell-level queries
     def _cell_entries(self, cell: Cell) -> list[tuple[int, int]]:
@@ -467,11 +591,20 @@ class Segmentation:
                 out.append((i, lab))
         return out
 
+    def _touching(self, entries: list[tuple[int, int]]) -> np.ndarray:
+        """Nodes a cell's components (``(region, label)`` pairs) touch: parts under ``paper``,
+        pieces under ``components``."""
+        if self.params.nodes == "components":
+            return self._label_nodes(np.array([lab for _, lab in entries], dtype=np.int64))
+        nb_idx = np.arange(4 * self.params.parts)
+        return np.unique(np.concatenate([self.node_of[i, nb_idx[self._touch[lab]]] for i, lab in entries]))
+
     def route(self, start: Cell, goal: Cell) -> list[int] | None:
-        """Border-part node ids from ``start`` to ``goal`` through C = 1 edges (fewest parts), or None.
+        """Border-graph node ids from ``start`` to ``goal`` through C = 1 edges (fewest nodes), or None.
 
         The endpoints are the start's and the goal's components inside their regions: the route
-        begins at a part the start's component touches and ends at one the goal's touches. An empty
+        begins at a node the start's component touches and ends at one the goal's touches (under
+        ``components`` a node is a piece: touched when it lies in the component). An empty
         list means start and goal share a component inside one region. None when either cell is an
         obstacle or no route exists.
         """
@@ -480,9 +613,7 @@ class Segmentation:
             return None
         if set(se) & set(ge):
             return []
-        nb_idx = np.arange(4 * self.params.parts)
-        src = np.unique(np.concatenate([self.node_of[i, nb_idx[self._touch[lab]]] for i, lab in se]))
-        dst = np.unique(np.concatenate([self.node_of[i, nb_idx[self._touch[lab]]] for i, lab in ge]))
+        src, dst = self._touching(se), self._touching(ge)
         if not len(src) or not len(dst):
             return None
         n = self.num_nodes
@@ -501,9 +632,9 @@ class Segmentation:
             x = int(pred[x])
         return path[::-1]
 
-    def _exit_parts(self, goal: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per tile cell, the border index where the segment toward ``goal`` leaves the region (-1 in
-        the goal's regions), plus the goal's regions and its component labels there."""
+    def _exit_cells(self, goal: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per tile cell, the tile position (row, col arrays) of the perimeter cell where the segment
+        toward ``goal`` leaves the region, plus the goal's regions and its component labels there."""
         gr, gc = int(goal[0]), int(goal[1])
         H, W = self.shape
         if not (0 <= gr < H and 0 <= gc < W):
@@ -533,11 +664,52 @@ class Segmentation:
         ec = np.where(via_row, row_exit_col, np.where(dv > 0, w - 1, 0))
         er = np.minimum(np.maximum(er, 0), N - 1)
         ec = np.minimum(np.maximum(ec, 0), N - 1)
-        exit_k = self._bmaps[self._class[:, None, None], er, ec].astype(np.int64)
         goal_tiles = np.array([i for i in self.regions_of((gr, gc))], dtype=np.int64)
-        exit_k[goal_tiles] = -1
         goal_lab = np.array([int(self._labels[i, gr - self._r0[i], gc - self._c0[i]]) for i in goal_tiles], dtype=np.int64)
+        return er, ec, goal_tiles, goal_lab
+
+    def _exit_parts(self, goal: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per tile cell, the border index where the segment toward ``goal`` leaves the region (-1 in
+        the goal's regions), plus the goal's regions and its component labels there."""
+        er, ec, goal_tiles, goal_lab = self._exit_cells(goal)
+        exit_k = self._bmaps[self._class[:, None, None], er, ec].astype(np.int64)
+        exit_k[goal_tiles] = -1
         return exit_k, goal_tiles, goal_lab
+
+    @cached_property
+    def _nearest_free(self) -> np.ndarray:
+        """(2, K, N, N) labels of the free cell(s) of a perimeter cell's part nearest to it along the
+        part (the cell itself when free; both neighbours on a tie, else the same one twice; 0 when
+        the part has no free cell). The ``components`` multiplier's exit piece."""
+        lab = self._labels
+        out = np.zeros((2,) + lab.shape, dtype=lab.dtype)
+        for ci, pat in enumerate(self._patterns):
+            regs = np.flatnonzero(self._class == ci)
+            u, v = pat.order_uv[:, 0], pat.order_uv[:, 1]
+            P = len(u)
+            if not P:
+                continue
+            q = np.arange(P)
+            begin = np.ones(P, dtype=bool)
+            begin[1:] = pat.order_k[1:] != pat.order_k[:-1]
+            finish = np.ones(P, dtype=bool)
+            finish[:-1] = begin[1:]
+            first = np.maximum.accumulate(np.where(begin, q, 0))
+            last = np.minimum.accumulate(np.where(finish, q, P)[::-1])[::-1]
+            lv = lab[regs][:, u, v]
+            free = lv > 0
+            li = np.maximum.accumulate(np.where(free, q, -1), axis=1)
+            ri = np.minimum.accumulate(np.where(free, q, P)[:, ::-1], axis=1)[:, ::-1]
+            okl, okr = li >= first, ri <= last
+            dl, dr = q - li, ri - q
+            lval = np.take_along_axis(lv, np.maximum(li, 0), axis=1)
+            rval = np.take_along_axis(lv, np.minimum(ri, P - 1), axis=1)
+            zero = np.zeros_like(lv)
+            n1 = np.where(okl & (~okr | (dl <= dr)), lval, np.where(okr, rval, zero))
+            n2 = np.where(okr & (~okl | (dr <= dl)), rval, np.where(okl, lval, zero))
+            out[0, regs[:, None], u, v] = n1
+            out[1, regs[:, None], u, v] = n2
+        return out
 
     def multiplier(self, goal: Cell | None = None) -> np.ndarray:
         """The H×W uint8 region-segmentation multiplier toward ``goal`` (Markov reading, module doc)."""
@@ -550,8 +722,13 @@ class Segmentation:
             return self._mult_cache[goal]
         lab = self._labels
         K, N, _ = lab.shape
-        exit_k, goal_tiles, goal_lab = self._exit_parts(goal)
-        m = self._touch[lab, np.maximum(exit_k, 0)]
+        if self.params.nodes == "components":
+            er, ec, goal_tiles, goal_lab = self._exit_cells(goal)
+            near = self._nearest_free[:, np.arange(K)[:, None, None], er, ec]
+            m = (lab == near[0]) | (lab == near[1])
+        else:
+            exit_k, goal_tiles, goal_lab = self._exit_parts(goal)
+            m = self._touch[lab, np.maximum(exit_k, 0)]
         for i, gl in zip(goal_tiles.tolist(), goal_lab.tolist()):
             m[i] = (lab[i] == gl) & (gl > 0)
         m &= lab > 0
@@ -566,6 +743,8 @@ class Segmentation:
             goal = self.goal
         if goal is None:
             raise ParameterError("entry_multiplier needs a goal cell")
+        if self.params.nodes != "paper":
+            raise ParameterError("the entry reading is defined on Algorithm 1's parts: it needs nodes='paper'")
         return EntryMultiplier(self, (int(goal[0]), int(goal[1])))
 
     def _scatter_max(self, m: np.ndarray) -> np.ndarray:
@@ -588,14 +767,24 @@ class Segmentation:
     def to_json(self, start: Cell | None = None, goal: Cell | None = None) -> dict:
         """The ``worlds segment --json`` object (regions, connectivity, multiplier, route)."""
         goal = goal if goal is not None else self.goal
+        pieces = self.params.nodes == "components"
         regions = []
         for reg in self.regions:
+            borders = []
+            for bp in reg.borders:
+                if pieces:
+                    borders.append({"index": bp.index, "part": bp.node, "cells": bp.cells.tolist(),
+                                    "pieces": [{"node": n, "cells": self.node_cells(n).tolist()}
+                                               for n in self.part_nodes(bp.node)]})
+                else:
+                    borders.append({"index": bp.index, "node": bp.node, "cells": bp.cells.tolist()})
             regions.append({"id": reg.id, "rows": list(reg.rows), "cols": list(reg.cols), "config": reg.config,
-                            "borders": [{"index": bp.index, "node": bp.node, "cells": bp.cells.tolist()}
-                                        for bp in reg.borders]})
+                            "borders": borders})
         return {
             "region": self.params.region,
             "parts": self.params.parts,
+            "nodes": self.params.nodes,
+            "num_nodes": self.num_nodes,
             "regions": regions,
             "connectivity": self.table.tolist(),
             "multiplier": self.multiplier(goal).tolist() if goal is not None else None,
