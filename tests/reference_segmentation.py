@@ -205,3 +205,96 @@ def reference_route_exists(ref: dict, occ: np.ndarray, start: tuple[int, int], g
                 seen.add(y)
                 waiting.append(y)
     return False
+
+
+def reference_pieces(occ: np.ndarray, ref: dict, goal: tuple[int, int] | None = None) -> dict:
+    """The ``components`` border graph, directly: every part's free cells grouped by their flood-fill
+    component in each region holding the part; pieces joined when connected inside a region they
+    both border, or when they hold the same free cell. ``pieces`` lists (cells, regions) and
+    ``edges`` index pairs into it; also the components multiplier toward ``goal``."""
+    regions, borders = ref["regions"], ref["borders"]
+    holders: dict = {}                 # part node -> [(region, border index)]
+    for i, row in enumerate(ref["nodes"]):
+        for k, n in enumerate(row):
+            holders.setdefault(n, []).append((i, k))
+    comp_cache: dict = {}
+
+    def comp(i: int, cell: tuple[int, int]) -> frozenset:
+        key = (i, cell)
+        if key not in comp_cache:
+            comp_cache[key] = frozenset(flood(occ, regions[i], [cell]))
+        return comp_cache[key]
+
+    pieces: list = []                  # (cells, regions bordered); two parts can hold the same one cell
+    for n, where in holders.items():
+        i0, k0 = where[0]
+        groups: dict = {}
+        for cell in borders[i0][k0]:
+            if not occ[cell]:
+                groups.setdefault(tuple(comp(i, cell) for i, _ in where), set()).add(cell)
+        pieces.extend((frozenset(cells), [i for i, _ in where]) for cells in groups.values())
+    edges = set()
+    for a, (p, rp) in enumerate(pieces):
+        for b in range(a + 1, len(pieces)):
+            q, rq = pieces[b]
+            if p & q or any(i in rq and next(iter(q)) in comp(i, next(iter(p))) for i in rp):
+                edges.add((a, b))
+    out = {"pieces": pieces, "edges": edges, "comp": comp}
+    if goal is not None:
+        out["multiplier"] = reference_components_multiplier(occ, regions, borders, goal)
+    return out
+
+
+def reference_components_multiplier(occ: np.ndarray, regions: list[dict], borders: list,
+                                    goal: tuple[int, int]) -> np.ndarray:
+    """The ``components`` multiplier, cell by cell: 1 when the cell's component holds the free cell
+    of the exit part nearest the exit cell along the part (either one on a tie)."""
+    H, W = occ.shape
+    m = np.zeros((H, W), dtype=np.uint8)
+    for reg, bs in zip(regions, borders):
+        owner = {cell: (k, q) for k, cells in enumerate(bs) for q, cell in enumerate(cells)}
+        goal_side = flood(occ, reg, [goal]) if in_region(reg, goal) else None
+        for r in range(*reg["rows"]):
+            for c in range(*reg["cols"]):
+                if occ[r, c]:
+                    continue
+                if goal_side is not None:
+                    v = (r, c) in goal_side
+                else:
+                    k, q = owner[exit_cell(reg, (r, c), goal)]
+                    free = [(abs(x - q), cell) for x, cell in enumerate(bs[k]) if not occ[cell]]
+                    reached = flood(occ, reg, [(r, c)])
+                    v = bool(free) and any(cell in reached for d, cell in free if d == min(free)[0])
+                m[r, c] = max(m[r, c], int(v))
+    return m
+
+
+def reference_pieces_route_exists(occ: np.ndarray, ref: dict, pieces: dict, start: tuple[int, int],
+                                  goal: tuple[int, int]) -> bool:
+    """Breadth-first search over the reference pieces from those in the start's components to the goal's."""
+    if occ[start] or occ[goal]:
+        return False
+
+    def touched(cell):
+        comps = [flood(occ, reg, [cell]) for reg in ref["regions"] if in_region(reg, cell)]
+        return {a for a, (p, _) in enumerate(pieces["pieces"]) if any(p <= comp for comp in comps)}, comps
+
+    sp, scomps = touched(start)
+    gp, _ = touched(goal)
+    if any(goal in comp for comp in scomps):
+        return True
+    adj: dict = {}
+    for x, y in pieces["edges"]:
+        adj.setdefault(x, set()).add(y)
+        adj.setdefault(y, set()).add(x)
+    seen = set(sp)
+    waiting = deque(sp)
+    while waiting:
+        x = waiting.popleft()
+        if x in gp:
+            return True
+        for y in adj.get(x, ()):
+            if y not in seen:
+                seen.add(y)
+                waiting.append(y)
+    return False

@@ -1,13 +1,16 @@
 """Region segmentation: geometry (Figs. 4-5), Algorithm 1 tables, border graph, multiplier."""
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy import sparse
 
-from reference_segmentation import (exit_cell, in_region, ref_borders, ref_regions, reference_route_exists,
-                                    reference_segment)
+from reference_segmentation import (exit_cell, flood, in_region, ref_borders, ref_regions, reference_pieces,
+                                    reference_pieces_route_exists, reference_route_exists, reference_segment)
 from worldgen.errors import ParameterError
 from worldgen.grid import components
 from worldgen.segmentation import SegmentationParams, segment
@@ -239,3 +242,116 @@ def test_multiplier_is_zero_on_obstacles_and_behind_walls():
     assert (m[occ] == 0).all()
     assert m[6, 7] == 0                               # deep in the pocket, facing its closed end
     assert m[6, 0] == 1 and m[0, 0] == 1
+
+
+# ------------------------------------------------------------------------------- nodes = components
+
+def test_components_split_a_part_crossed_by_a_wall():
+    # The same wall as test_part_split_by_wall_over_approximates: the top part {(0,2),(0,3),(0,4)}
+    # becomes two pieces, so the route through the wall disappears and the multiplier is exact.
+    occ = np.zeros((6, 6), bool)
+    occ[:, 3] = True
+    seg = segment(occ, SegmentationParams(6, 2, "components"), goal=(2, 5))
+    top = seg.regions[0].borders[1].node
+    assert [seg.node_cells(n).tolist() for n in seg.part_nodes(top)] == [[[0, 2]], [[0, 4]]]
+    assert seg.num_parts == 8 and seg.num_nodes == 9
+    assert all(seg.node_part(n) == top for n in seg.part_nodes(top))
+    assert seg.route((0, 0), (2, 5)) is None
+    np.testing.assert_array_equal(seg.table, segment(occ, SegmentationParams(6, 2)).table)   # C unchanged
+    m = seg.multiplier()
+    assert (m[:, :3] == 0).all() and (m[:, 4:] == 1).all()
+    assert seg.route((0, 4), (5, 5)) == []
+
+
+def test_components_shared_part_split_by_both_regions():
+    # The shared side at column 5 (rows 0-4, one part): its free cells are all connected inside the
+    # left region, but a wall across the right region separates rows 0-1 from rows 3-4 there, so
+    # the part is two pieces (the intersection of both regions' partitions), and a route to the
+    # goal above the wall uses the upper piece.
+    occ = np.zeros((6, 11), bool)
+    occ[2, 5:11] = True                               # a wall across the right region, from column 5
+    seg = segment(occ, SegmentationParams(6, 1, "components"))
+    part = seg.regions[0].borders[1].node             # left region's right side = right region's left side
+    assert part == seg.regions[1].borders[3].node
+    cells = [seg.node_cells(n).tolist() for n in seg.part_nodes(part)]
+    assert cells == [[[0, 5], [1, 5]], [[3, 5], [4, 5]]]
+    route = seg.route((4, 0), (0, 8))
+    assert route is not None
+    assert seg.part_nodes(part)[0] in route and seg.part_nodes(part)[1] not in route
+
+
+def test_components_json_lists_pieces():
+    occ = np.zeros((6, 6), bool)
+    occ[:, 3] = True
+    seg = segment(occ, SegmentationParams(6, 2, "components"), goal=(2, 5))
+    js = seg.to_json((0, 4), (2, 5))
+    assert js["nodes"] == "components" and js["num_nodes"] == 9
+    top = js["regions"][0]["borders"][1]
+    assert top["part"] == 1 and [p["cells"] for p in top["pieces"]] == [[[0, 2]], [[0, 4]]]
+    assert "node" not in top
+    assert segment(occ).to_json()["regions"][0]["borders"][1]["node"] == 1
+
+
+def test_components_rejects_the_entry_reading_and_bad_names():
+    with pytest.raises(ParameterError):
+        segment(np.zeros((6, 6), bool), SegmentationParams(6, 2, "components")).entry_multiplier((5, 5))
+    with pytest.raises(ParameterError):
+        SegmentationParams(6, 2, "pieces")
+    assert SegmentationParams.from_metadata({"segmentation": {"region": 5}}, nodes="components").nodes == "components"
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(maps())
+def test_components_match_reference(case):
+    occ, N, lam, start, goal = case
+    seg = segment(occ, SegmentationParams(N, lam, "components"), goal=goal)
+    ref = reference_segment(occ, N, lam)
+    pieces = reference_pieces(occ, ref, goal)
+    fast = [frozenset(map(tuple, seg.node_cells(n).tolist())) for n in range(seg.num_nodes)]
+    slow = [cells for cells, _ in pieces["pieces"]]
+    assert Counter(fast) == Counter(slow)
+    g = sparse.triu(seg.border_graph, 1).tocoo()
+    assert Counter(frozenset((fast[x], fast[y])) for x, y in zip(g.row.tolist(), g.col.tolist())) == \
+        Counter(frozenset((slow[x], slow[y])) for x, y in pieces["edges"])
+    np.testing.assert_array_equal(seg.multiplier(goal), pieces["multiplier"])
+    assert (seg.route(start, goal) is not None) == reference_pieces_route_exists(occ, ref, pieces, start, goal)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(maps())
+def test_components_route_iff_reachable_and_never_through_a_wall(case):
+    occ, N, lam, start, goal = case
+    seg = segment(occ, SegmentationParams(N, lam, "components"), goal=goal)
+    route = seg.route(start, goal)
+    labels, _ = components(occ)
+    assert (route is not None) == bool(labels[start] == labels[goal])
+    if not route:
+        return
+    regions = ref_regions(*occ.shape, N)
+
+    def joined(cells_a, cells_b, anchors=()):
+        """Some region holds all the cells, and they are in one of its flood-fill components."""
+        both = [tuple(c) for c in cells_a] + [tuple(c) for c in cells_b] + list(anchors)
+        for reg in regions:
+            if all(in_region(reg, c) for c in both):
+                if set(both) <= flood(occ, reg, [both[0]]):
+                    return True
+        return False
+
+    cells = [seg.node_cells(n) for n in route]
+    assert all(not occ[tuple(c)] for cs in cells for c in cs.tolist())
+    assert joined(cells[0], [], [start]) and joined(cells[-1], [], [goal])
+    for a, b in zip(cells, cells[1:]):
+        shared = {tuple(c) for c in a.tolist()} & {tuple(c) for c in b.tolist()}
+        assert shared or joined(a, b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(maps())
+def test_paper_unchanged_by_the_nodes_field(case):
+    occ, N, lam, start, goal = case
+    a = segment(occ, SegmentationParams(N, lam), goal=goal)
+    b = segment(occ, SegmentationParams(N, lam, "paper"), goal=goal)
+    assert a.num_nodes == a.num_parts
+    assert a.route(start, goal) == b.route(start, goal)
+    assert (a.border_graph != b.border_graph).nnz == 0
