@@ -83,6 +83,7 @@ class APFParams:
     max_steps: int = 0
     region: int = 0
     parts: int = 0
+    nodes: str = "components"
     refine: bool = True
     stuck: float = 3.0
 
@@ -98,6 +99,8 @@ class APFParams:
         for k in ("window", "max_steps", "region", "parts"):
             if getattr(self, k) < 0:
                 raise ParameterError(f"APF {k}={getattr(self, k)}: must be >= 0 (0 = automatic)")
+        if self.nodes not in ("paper", "components"):
+            raise ParameterError(f"APF nodes={self.nodes!r}: expected paper or components")
 
 
 class _RSTargets:
@@ -116,8 +119,9 @@ class _RSTargets:
 
         self.world = world
         self.goal = world.goal
-        sp = SegmentationParams.from_metadata(world.metadata, params.region or None, params.parts or None)
-        self.region, self.parts = sp.region, sp.parts
+        sp = SegmentationParams.from_metadata(world.metadata, params.region or None, params.parts or None,
+                                              params.nodes)
+        self.region, self.parts, self.nodes = sp.region, sp.parts, sp.nodes
         self._segment, self._params = segment, SegmentationParams
         self.segs = [segment(world.occ, sp, world.goal)]
         self.refine = bool(params.refine) and (sp.region, sp.parts) != self.FINE
@@ -137,11 +141,12 @@ class _RSTargets:
 
     def _seg(self, level: int):  # type: ignore[no-untyped-def]
         if level >= len(self.segs):
-            self.segs.append(self._segment(self.world.occ, self._params(*self.FINE), self.goal))
+            self.segs.append(self._segment(self.world.occ, self._params(*self.FINE, self.nodes), self.goal))
         return self.segs[level]
 
     def point(self, level: int, node: int) -> tuple[float, float]:
-        """Target point (cells) of a border part: its free cell nearest the part's centroid."""
+        """Target point (cells) of a border-graph node (a part, or a piece of one): its free cell
+        nearest the node's centroid."""
         pt = self._points.get((level, node))
         if pt is None:
             cells = self._seg(level).node_cells(node)
@@ -285,7 +290,7 @@ class APFPlanner:
                                  "window": window, "setup_time_s": setup_s}
         if targets is not None:
             stats.update(target_switches=targets.switches, refinements=targets.refinements,
-                         region=targets.region, parts=targets.parts)
+                         region=targets.region, parts=targets.parts, nodes=targets.nodes)
         if outcome is Outcome.TRAPPED and verdict is not None:
             stats["trap"] = verdict.reason
             stats["reason"] = verdict.detail

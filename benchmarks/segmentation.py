@@ -5,7 +5,8 @@ Run: ``python benchmarks/segmentation.py [--reference-rows R] [--full-reference]
 * London_0_1024 with N = 6, λ = 2: the full segmentation (regions, all connectivity tables, the
   border graph and the Markov multiplier map) — target ≤ 0.5 s — and the speed-up over the direct
   reference implementation of Algorithm 1 (``tests/reference_segmentation.py``) measured in the
-  same run — target ≥ 20×. The reference is a Python flood fill per border and per cell, so by
+  same run — target ≥ 20×; and the same with ``nodes = "components"`` (border pieces) — target
+  ≤ 1.5× the ``paper`` time measured in the same run. The reference is a Python flood fill per border and per cell, so by
   default it runs on the map's first ``--reference-rows`` rows (all columns), the fast one on the
   same crop, and the ratio is taken there; its full-map time is extrapolated by region count
   (``--full-reference`` runs it on the whole map instead: minutes).
@@ -79,6 +80,14 @@ def main() -> None:
     print(f"fast segmentation, full map: best {best * 1e3:.0f} ms, median {med * 1e3:.0f} ms "
           f"({seg.num_regions} regions, {seg.num_nodes} border parts, {seg.border_graph.nnz // 2} graph edges) "
           f"[target ≤ 500 ms: {'met' if best <= 0.5 else 'MISSED'}]")
+
+    cparams = SegmentationParams(params.region, params.parts, "components")
+    segment(occ, cparams, goal=goal)
+    cbest, cmed = timeit(lambda: segment(occ, cparams, goal=goal), args.repeat)
+    cseg = segment(occ, cparams, goal=goal)
+    print(f"nodes=components, full map: best {cbest * 1e3:.0f} ms, median {cmed * 1e3:.0f} ms "
+          f"({cseg.num_nodes} pieces, {cseg.border_graph.nnz // 2} graph edges); {cbest / best:.2f}x paper "
+          f"[target ≤ 1.5x: {'met' if cbest <= 1.5 * best else 'MISSED'}]")
 
     crop = occ if args.full_reference else occ[:args.reference_rows]
     cgoal = last_free(crop)

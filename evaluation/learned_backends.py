@@ -102,7 +102,7 @@ class GridAgentBackend:
         from dataclasses import asdict
 
         agent, rew = self.split(config)
-        return {self.revision_key: self.revision(), self.config_key: asdict(agent), "reward": asdict(rew)}
+        return {self.revision_key: self.revision(), self.config_key: asdict(agent), "reward": rew.key_dict()}
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
         from learned.gridenv import grid_dynamics

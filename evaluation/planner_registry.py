@@ -174,6 +174,9 @@ def _apf_params(rs: bool) -> tuple[ParamSpec, ...]:
                   1e-3, 1e3),
         ParamSpec("region", "int", 0, "segmentation region size N (0 = the world's, else 6)", 0, 10**6),
         ParamSpec("parts", "int", 0, "segmentation parts per side λ (0 = the world's, else 2)", 0, 10**6),
+        ParamSpec("nodes", "choice", "components", "border-graph nodes: paper (Algorithm 1, a part is one node) "
+                  "or components (a part split into its pieces connected inside the region)",
+                  choices=("paper", "components")),
         ParamSpec("refine", "bool", True, "when stuck short of a border part, follow the finest segmentation "
                   "(N=3, λ=1) until that part is reached or passed"),
         ParamSpec("stuck", "float", 3.0, "travel (cells) without headway toward a target that counts as stuck",

@@ -16,7 +16,9 @@
 * Region segmentation on top of the cumulative model (``rs``): ``hard`` (eq. 10) ``R · m``;
   ``soft`` (eq. 11) ``R`` where ``m = 1`` and ``ω · R · ρ^R`` where ``m = 0``; ``m`` is the
   multiplier of :mod:`worldgen.segmentation` (``rs_reading='markov'``: a function of the cell;
-  ``'entry'``: of the cell and the border part the agent entered its region through).
+  ``'entry'``: of the cell and the border part the agent entered its region through), on the
+  segmentation's ``rs_nodes`` (``paper``, Algorithm 1, the default; or ``components``, parts split
+  into their connected pieces, Markov reading only).
 
 Two readings turn the reward map into a per-step reward (DESIGN.md):
 
@@ -42,7 +44,7 @@ than arriving, which is one of the traps the ``potential`` reading removes.
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Literal
 
 import cv2
@@ -76,10 +78,12 @@ class RewardConfig:
     rho: float = 0.5
     region: int = 6
     parts: int = 2
+    rs_nodes: str = "paper"
 
     def __post_init__(self) -> None:
         choices = {"model": ("traditional", "cumulative"), "reading": ("literal", "potential"),
-                   "rs": ("none", "hard", "soft"), "rs_reading": ("markov", "entry")}
+                   "rs": ("none", "hard", "soft"), "rs_reading": ("markov", "entry"),
+                   "rs_nodes": ("paper", "components")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ParameterError(f"reward {name}={getattr(self, name)!r}: expected one of {', '.join(allowed)}")
@@ -110,11 +114,28 @@ class RewardConfig:
         if self.rs == "none" and self.rs_reading != "markov":
             raise ParameterError(f"rs_reading={self.rs_reading!r} chooses how region segmentation is read; "
                                  "it needs rs = hard or soft")
-        SegmentationParams(self.region, self.parts)
+        if self.rs_reading == "entry" and self.rs_nodes != "paper":
+            raise ParameterError("rs_reading='entry' is defined on Algorithm 1's parts: it needs rs_nodes='paper'")
+        if self.rs == "none" and self.rs_nodes != "paper":
+            raise ParameterError(f"rs_nodes={self.rs_nodes!r} chooses the segmentation's nodes; it needs rs = hard or soft")
+        SegmentationParams(self.region, self.parts, self.rs_nodes)
 
     @property
     def segmentation(self) -> SegmentationParams:
-        return SegmentationParams(self.region, self.parts)
+        return SegmentationParams(self.region, self.parts, self.rs_nodes)
+
+    def key_dict(self) -> dict:
+        """The fields as a dict for run keys: fields added after keys were first stored
+        (:data:`LATE_FIELDS`) are left out while at their default, so stored keys stay valid."""
+        d = asdict(self)
+        for k, default in LATE_FIELDS.items():
+            if d[k] == default:
+                del d[k]
+        return d
+
+
+#: RewardConfig fields added after run keys were first stored, with the default that keeps them out of keys.
+LATE_FIELDS = {"rs_nodes": "paper"}
 
 
 def _free_sat(occ: np.ndarray) -> np.ndarray:

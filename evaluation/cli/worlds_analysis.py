@@ -30,6 +30,9 @@ def register(wsub: argparse._SubParsersAction) -> None:
     p.add_argument("world", metavar="WORLD", help="world name, e.g. fig13, env1, trap:seed=3")
     p.add_argument("--region", type=int, default=None, metavar="N", help="region side N (default: the world's, else 6)")
     p.add_argument("--parts", type=int, default=None, metavar="L", help="parts per side λ (default: the world's, else 2)")
+    p.add_argument("--nodes", choices=("paper", "components"), default=None,
+                   help="border-graph nodes: paper (Algorithm 1: a part is one node, the default) or components "
+                        "(each part split into its pieces connected inside the region)")
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PNG", help="draw the segmentation to this PNG")
     p.add_argument("--no-route", action="store_true", help="do not draw the border-part route")
     p.add_argument("--json", action="store_true", help="print regions, connectivity, multiplier and route as JSON")
@@ -77,7 +80,7 @@ def _save(fig, path: Path) -> None:
 
 def cmd_segment(args: argparse.Namespace) -> int:
     world = resolve(args.world).world
-    params = SegmentationParams.from_metadata(world.metadata, args.region, args.parts)
+    params = SegmentationParams.from_metadata(world.metadata, args.region, args.parts, args.nodes)
     seg = segment(world.occ, params, goal=world.goal)
     if args.output is not None:
         path = _prepare_output(args.output)
@@ -88,10 +91,11 @@ def cmd_segment(args: argparse.Namespace) -> int:
     route = seg.route(world.start, world.goal)
     m = seg.multiplier(world.goal)
     zero = int(np.count_nonzero((m == 0) & ~world.occ))
-    console.print(f"{world.name}: N={params.region}, λ={params.parts}: {seg.num_regions} regions "
-                  f"({seg.grid_shape[0]}x{seg.grid_shape[1]}), {seg.num_nodes} border parts, "
+    pieces = f" ({seg.num_nodes} pieces)" if params.nodes == "components" else ""
+    console.print(f"{world.name}: N={params.region}, λ={params.parts}, nodes={params.nodes}: {seg.num_regions} regions "
+                  f"({seg.grid_shape[0]}x{seg.grid_shape[1]}), {seg.num_parts} border parts{pieces}, "
                   f"{zero} free cells with multiplier 0")
-    console.print("route: " + ("none" if route is None else f"{len(route)} border parts {route if len(route) <= 30 else ''}"))
+    console.print("route: " + ("none" if route is None else f"{len(route)} nodes {route if len(route) <= 30 else ''}"))
     if args.output is not None:
         console.print(f"wrote {args.output}")
     return 0
@@ -119,14 +123,19 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
     m = seg.multiplier(world.goal)
     small = seg.num_regions <= 100
     img = np.ones((H, W, 3))
-    # Border parts coloured by node (corner cells on two nodes take the later one).
-    colours = _node_colours(seg.num_nodes)
+    # Border parts coloured by node (corner cells on two nodes take the later one); under
+    # components a split part's free cells are coloured by piece, its obstacle cells by part.
+    colours = _node_colours(max(seg.num_nodes, seg.num_parts))
     node_map = np.full((H, W), -1, dtype=np.int64)
     for ci, pat in enumerate(seg._patterns):
         regs = np.flatnonzero(seg._class == ci)
         rr = seg._r0[regs][:, None] + pat.order_uv[None, :, 0]
         cc = seg._c0[regs][:, None] + pat.order_uv[None, :, 1]
         node_map[rr, cc] = seg.node_of[regs][:, pat.order_k]
+    if seg.params.nodes == "components":
+        for n in range(seg.num_nodes):
+            cells = seg.node_cells(n)
+            node_map[cells[:, 0], cells[:, 1]] = n
     on_border = node_map >= 0
     img[on_border] = 0.45 * colours[node_map[on_border]] + 0.55
     zero = (m == 0) & ~occ
@@ -172,11 +181,13 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
     ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=ms + 4, markeredgecolor="k")
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)
-    ax.set_title(f"{world.name}: N={seg.params.region}, λ={seg.params.parts}, {seg.num_regions} regions, "
-                 f"route {'none' if rt is None else f'{len(rt)} parts'}", fontsize=10)
+    ax.set_title(f"{world.name}: N={seg.params.region}, λ={seg.params.parts}, nodes={seg.params.nodes}, "
+                 f"{seg.num_regions} regions, route {'none' if rt is None else f'{len(rt)} nodes'}", fontsize=10)
     handles = [Patch(facecolor=(0.95, 0.55, 0.5), edgecolor=(0.8, 0.1, 0.1), hatch="///", label="multiplier 0"),
                Line2D([], [], color=(0.15, 0.3, 0.8), label="region borders (shared)"),
-               Patch(facecolor=0.45 * colours[0] + 0.55, label="border parts (colour = node)"),
+               Patch(facecolor=0.45 * colours[0] + 0.55,
+                     label="border pieces (colour = node)" if seg.params.nodes == "components"
+                     else "border parts (colour = node)"),
                Line2D([], [], marker="o", color=(0.86, 0, 0), linestyle="", label="start"),
                Line2D([], [], marker="*", color=(0, 0.24, 0.9), linestyle="", markersize=10, label="goal")]
     if route and rt:
