@@ -86,6 +86,7 @@ class APFParams:
     nodes: str = "components"
     refine: bool = True
     stuck: float = 3.0
+    escape: bool = True
 
     def __post_init__(self) -> None:
         for k in ("step", "k_att", "rho0", "goal_tol", "arrive_tol", "stuck"):
@@ -208,6 +209,93 @@ class _RSTargets:
                 self.replan(cell)
 
 
+def _key(targets: "_RSTargets | None", esc: "_Escape | None") -> int:
+    """The revisit test's non-positional state: target, level and boundary-following side."""
+    if targets is None:
+        return 0
+    return targets.key * 4 + (esc.side + 1 if esc is not None else 0)
+
+
+class _Escape:
+    """Boundary following for APF-RS when the pull pins the UAV against an obstacle.
+
+    Pinned = chattering: back within half a step of the position two steps before, with the
+    target not in straight-line sight (the disc's swept segment to it collides). The UAV then
+    moves along the obstacle, perpendicular to the repulsion, on the side whose tangent points
+    more toward the target (ties: left), until the target is in sight from a point at least a step
+    closer to it than where following began (Bug2's leaving rule); after ``limit`` steps
+    without sight, or at once when a step along the boundary is blocked, it turns to the other side
+    (for twice as long), then gives up (plain APF again, the trap test judges). Geometry only (the same disc test as the motion check): no path, no field.
+    """
+
+    def __init__(self, cfg: APFParams, span: int) -> None:
+        self.step = cfg.step
+        self.limit = int(math.ceil(span / cfg.step))
+        self.side = 0                 # 0: not following; +1 left, -1 right
+        self.flipped = False
+        self.count = 0
+        self.escapes = 0
+        self.target: tuple[float, float] | None = None
+        self.hit = math.inf           # distance to the target where following began
+        self.heading: tuple[float, float] | None = None
+
+    def steer(self, pts: list[tuple[float, float]], p: tuple[float, float], t: tuple[float, float],
+              f: tuple[float, float], k_att: float, free) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+        """The force to move along: ``f`` unchanged, or the boundary tangent while following."""
+        if self.target is not None and self.target != t:
+            self._stop()
+        dx, dy = t[0] - p[0], t[1] - p[1]
+        d = math.hypot(dx, dy)
+        if d < 1e-12:
+            return f
+        ax, ay = k_att * dx / d, k_att * dy / d          # the pull; f - pull is the repulsion
+        rx, ry = f[0] - ax, f[1] - ay
+        if self.side == 0:
+            if len(pts) < 3 or math.hypot(p[0] - pts[-3][0], p[1] - pts[-3][1]) >= self.step / 2 or free(p, t):
+                return f
+            left = -ry * dx + rx * dy >= 0                 # tangent (-ry, rx) points toward the target
+            self.side, self.flipped, self.count, self.target = (1 if left else -1), False, 0, t
+            self.hit = d
+            self.escapes += 1
+        elif d < self.hit - self.step and free(p, t):
+            self._stop()
+            return f
+        self.count += 1
+        if self.count > self.limit * (2 if self.flipped else 1):
+            if self.flipped:
+                self._stop()
+                return f
+            self._flip()
+        rn = math.hypot(rx, ry)
+        if rn < 1e-12:
+            return f
+        # Along the boundary, drifting slightly off it (a disc touching the obstacle cannot slide
+        # along it under the exact swept test). Where the repulsion swings between two walls (a
+        # corridor) the tangent keeps the heading of the previous following step.
+        ux, uy = -ry / rn * self.side, rx / rn * self.side
+        if self.heading is not None and ux * self.heading[0] + uy * self.heading[1] < 0:
+            ux, uy = -ux, -uy
+        self.heading = (ux, uy)
+        return (ux + 0.2 * rx / rn, uy + 0.2 * ry / rn)
+
+    def blocked(self) -> None:
+        """The last move found no free step: turn to the other side (once), else stop following."""
+        if self.side == 0:
+            return
+        if self.flipped:
+            self._stop()
+        else:
+            self._flip()
+
+    def _flip(self) -> None:
+        self.side, self.flipped, self.count = -self.side, True, 0
+        if self.heading is not None:
+            self.heading = (-self.heading[0], -self.heading[1])
+
+    def _stop(self) -> None:
+        self.side, self.flipped, self.count, self.target, self.heading = 0, False, 0, None, None
+
+
 @dataclass
 class APFPlanner:
     """APF (``rs=False``) or APF-RS (``rs=True``) as a :class:`worldgen.planning.Planner`."""
@@ -251,7 +339,8 @@ class APFPlanner:
                                   {"reason": "no border-part route to the goal", "steps": 0}, self.params,
                                   outcome=Outcome.FAILED)
         pts = [(x, y)]
-        verdict = mon.update(x * s, y * s, targets.key if targets else 0)
+        esc = _Escape(cfg, h + w) if targets is not None and cfg.escape else None
+        verdict = mon.update(x * s, y * s, _key(targets, esc))
         blocked = 0
         outcome = Outcome.TRAPPED
         reason = ""
@@ -270,6 +359,9 @@ class APFPlanner:
                 targets.step(cell, (x, y), cfg.arrive_tol, stuck_steps)
             tx, ty = targets.target(goal_pt) if targets else goal_pt
             fx, fy = self._force(rects, (h, w), x, y, tx, ty)
+            if esc is not None:
+                fx, fy = esc.steer(pts, (x, y), (tx, ty), (fx, fy), self.config.k_att,
+                                   lambda a, b: cw.segment_free(a[0] * s, a[1] * s, b[0] * s, b[1] * s))
             norm = math.hypot(fx, fy)
             nx, ny = x, y
             if norm > 1e-12:
@@ -282,15 +374,18 @@ class APFPlanner:
                     ln /= 2
                 else:
                     blocked += 1
+                    if esc is not None:
+                        esc.blocked()
             x, y = nx, ny
             pts.append((x, y))
-            verdict = mon.update(x * s, y * s, targets.key if targets else 0)
+            verdict = mon.update(x * s, y * s, _key(targets, esc))
         traj = np.asarray(pts, dtype=float) * s
         stats: dict[str, Any] = {"steps": len(pts) - 1, "blocked_steps": blocked, "max_steps": max_steps,
                                  "window": window, "setup_time_s": setup_s}
         if targets is not None:
             stats.update(target_switches=targets.switches, refinements=targets.refinements,
-                         region=targets.region, parts=targets.parts, nodes=targets.nodes)
+                         region=targets.region, parts=targets.parts, nodes=targets.nodes,
+                         escapes=esc.escapes if esc is not None else 0)
         if outcome is Outcome.TRAPPED and verdict is not None:
             stats["trap"] = verdict.reason
             stats["reason"] = verdict.detail

@@ -181,6 +181,8 @@ def _apf_params(rs: bool) -> tuple[ParamSpec, ...]:
                   "(N=3, λ=1) until that part is reached or passed"),
         ParamSpec("stuck", "float", 3.0, "travel (cells) without headway toward a target that counts as stuck",
                   1e-3, 1e6),
+        ParamSpec("escape", "bool", True, "when pinned against an obstacle (chattering, target out of sight), "
+                  "follow its boundary until the target is in sight from closer (Bug2's leaving rule)"),
     )
 
 

@@ -82,6 +82,8 @@ def test_apf_params_are_validated() -> None:
         APFParams(k_rep=-1.0)
     with pytest.raises(ParameterError, match="window"):
         APFParams(window=-3)
+    with pytest.raises(ParameterError):
+        APFParams(nodes="pieces")
 
 
 # ------------------------------------------------------------------------ the shared detector
@@ -131,3 +133,24 @@ def test_monitor_and_detect_agree_and_step_cap() -> None:
     assert detect(field, s, traj, ProgressParams(window=10), step_cap=40) == first
     with pytest.raises(ParameterError):
         ProgressParams(window=0)
+
+
+def test_apf_rs_defaults_to_component_pieces_and_reports_them() -> None:
+    res = APFPlanner(rs=True).plan(u_trap(), Budget(), seed=0)
+    assert res.stats["nodes"] == "components" and "escapes" in res.stats
+    paper = APFPlanner(rs=True, config=APFParams(nodes="paper")).plan(u_trap(), Budget(), seed=0)
+    assert paper.stats["nodes"] == "paper" and paper.outcome is Outcome.REACHED
+
+
+@pytest.mark.slow
+def test_apf_rs_boundary_following_gets_unpinned() -> None:
+    # Pinned below a wall corner with its (fine-level) target straight behind it, APF-RS chatters in
+    # place and the revisit test ends the run; following the wall's boundary frees it.
+    from worldgen.registry import resolve
+
+    world = resolve("trap:size=20,traps=2,walls=2,clutter=0.1,seed=7").world
+    stuck = APFPlanner(rs=True, config=APFParams(escape=False)).plan(world, Budget(), seed=0)
+    assert stuck.outcome is Outcome.TRAPPED and stuck.stats["trap"] == "revisit"
+    free = APFPlanner(rs=True).plan(world, Budget(), seed=0)
+    assert free.outcome is Outcome.REACHED and free.stats["escapes"] >= 1
+    assert dense_path_ok(world, free.trajectory, 0.25)

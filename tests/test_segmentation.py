@@ -355,3 +355,22 @@ def test_paper_unchanged_by_the_nodes_field(case):
     assert a.num_nodes == a.num_parts
     assert a.route(start, goal) == b.route(start, goal)
     assert (a.border_graph != b.border_graph).nnz == 0
+
+
+def test_plain_cup_paper_route_crosses_a_wall_components_route_does_not():
+    # Issue 18's defect: a cup (walls on rows 6 and 13 from column 9, back wall column 16) not
+    # aligned to the regions of 6. From inside the cup, Algorithm 1's route uses a part holding
+    # free cells on both sides of a wall; the component-aware route does not.
+    occ = np.zeros((26, 26), bool)
+    occ[6, 9:17] = occ[13, 9:17] = True
+    occ[6:14, 16] = True
+    inside, goal = (9, 12), (9, 23)
+    paper = segment(occ, SegmentationParams(6, 2), goal=goal)
+    comp = segment(occ, SegmentationParams(6, 2, "components"), goal=goal)
+    assert any(len(comp.part_nodes(n)) > 1 for n in paper.route(inside, goal))
+    route = comp.route(inside, goal)
+    regions = ref_regions(26, 26, 6)
+    for a, b in zip(route, route[1:]):
+        ca, cb = ({tuple(c) for c in comp.node_cells(n).tolist()} for n in (a, b))
+        assert ca & cb or any(all(in_region(r, c) for c in ca | cb) and ca | cb <= flood(occ, r, [next(iter(ca))])
+                              for r in regions)
