@@ -35,13 +35,31 @@ one cell would have no route. With it, the goal reachable from the start implies
 (the converse can fail when a part holds free cells of different components: Algorithm 1's table
 does not see which free cells of a part connect, the paper's reason for keeping parts small).
 
+``nodes = "components"`` (the toolkit's correction beside Algorithm 1, ``nodes = "paper"``). Algorithm
+1 makes a part one node even when a wall splits its free cells, so the border graph joins the two
+sides of the wall through that part. Under ``components`` a node is a *piece*: the free cells of a
+part that have the same component label in every region holding the part. A shared part is split
+by the intersection of both regions' partitions (its cells may be connected inside region A and
+split inside region B, or the reverse), so each piece is connected inside every region it borders
+and both regions agree on it. Two pieces are joined when they have the same component label in a
+region (connected inside it), or hold the same free cell (region corners). Then a route exists iff
+the goal is reachable, and consecutive route nodes are joined by a free path inside a region
+holding both (or share a cell). The table ``C`` is unchanged (Algorithm 1's table over parts is
+the same whichever nodes are used); ``node_of`` and ``BorderPart.node`` keep giving part ids,
+:meth:`Segmentation.part_nodes` / :meth:`Segmentation.node_part` map between parts and pieces.
+Empty parts (no free cell) have no piece.
+
 The per-cell multiplier (DESIGN.md's Markov reading): for a free cell ``s`` of region ``i`` whose
 region does not hold the goal, ``k`` is the border part where the straight segment from the centre
 of ``s`` to the centre of the goal leaves the region (the perimeter cell holding the exit point;
 an exit point on a cell edge goes to the cell of larger index), and the multiplier is 1 when the
 component of ``s`` in region ``i`` touches ``k``. In the goal's region it is 1 when ``s`` is in the
 goal's component there. A cell in several regions takes the largest value; obstacles are 0. Only
-the connectivity tables and component labels feed it, never a path or a distance field.
+the connectivity tables and component labels feed it, never a path or a distance field. Under
+``components`` the exit node is a piece: the one holding the exit cell when it is free, else the
+piece(s) of the exit part holding its free cell nearest the exit cell along the part (both on a
+tie); the multiplier is 1 when the component of ``s`` holds that piece. The ``entry`` reading is
+defined on parts only (``nodes = "paper"``).
 """
 from __future__ import annotations
 
@@ -314,7 +332,7 @@ class Segmentation:
         touch = np.zeros((nlab + 1, nb), dtype=bool)
         for ci, pat in enumerate(self._patterns):
             regs = np.flatnonzero(self._class == ci)
-            lv = labels[regs][:, pat.order_uv[:, 0], pat.order_uv[:, 1]]      # (n_regs, P)
+            lv = labels[regs[:, None], pat.order_uv[:, 0], pat.order_uv[:, 1]]   # (n_regs, P)
             touch[lv.ravel(), np.tile(pat.order_k, len(regs))] = True
         touch[0] = False
         self._touch = touch
@@ -389,7 +407,7 @@ class Segmentation:
             regs = np.flatnonzero(self._class == ci)
             u, v = pat.order_uv[:, 0], pat.order_uv[:, 1]
             part = self.node_of[regs][:, pat.order_k]                          # (n_regs, P)
-            lv = lab[regs][:, u, v]
+            lv = lab[regs[:, None], u, v]
             keep = (self._part_regions[part, 0] == regs[:, None]) & (lv > 0)  # each cell once: slot 0
             flat = (self._r0[regs][:, None] + u) * W + self._c0[regs][:, None] + v
             part_l.append(part[keep])
@@ -401,31 +419,26 @@ class Segmentation:
         r, c = np.divmod(cell, W)
         l1 = np.where(i1 >= 0, lab[ii, np.clip(r - self._r0[ii], 0, N - 1), np.clip(c - self._c0[ii], 0, N - 1)], 0)
         l1 = l1.astype(np.int64)
-        o = np.lexsort((cell, l1, l0, part))
-        part, cell, l0, l1 = part[o], cell[o], l0[o], l1[o]
-        new = np.ones(len(part), dtype=bool)
-        new[1:] = (part[1:] != part[:-1]) | (l0[1:] != l0[:-1]) | (l1[1:] != l1[:-1])
-        group = np.cumsum(new) - 1
+        nl = np.int64(self.num_components + 1)
+        key = (part * nl + l0) * nl + l1                       # < 2^63 for any map that fits in memory
+        o = np.lexsort((cell, key))                            # pieces by (part, labels), cells row-major
+        cell, key = cell[o], key[o]
+        new = np.ones(len(key), dtype=bool)
+        new[1:] = key[1:] != key[:-1]
         starts = np.flatnonzero(new)
-        # Pieces numbered by part, then by their first cell (row-major).
-        rank = np.lexsort((cell[starts], part[starts]))
-        piece_of_group = np.empty(len(starts), dtype=np.int64)
-        piece_of_group[rank] = np.arange(len(starts))
-        piece = piece_of_group[group]
         G = len(starts)
         self.num_nodes = G
-        self._piece_part = part[starts][rank]
-        self._piece_lab = np.stack([l0[starts][rank], l1[starts][rank]], axis=1)   # (G, 2), 0: no 2nd region
-        o = np.lexsort((cell, piece))
-        self._piece_cells = cell[o]
-        self._piece_ptr = np.searchsorted(piece[o], np.arange(G + 1))
+        self._piece_part = part[o][starts]
+        self._piece_lab = np.stack([l0[o][starts], l1[o][starts]], axis=1)   # (G, 2), 0: no 2nd region
+        self._piece_cells = cell
+        self._piece_ptr = np.append(starts, len(cell))
         self._part_ptr = np.searchsorted(self._piece_part, np.arange(self.num_parts + 1))
         # Label -> pieces holding it (labels are global, so one label is one region's component).
         pl = self._piece_lab.ravel()
         pn = np.repeat(np.arange(G), 2)
         keep = pl > 0
         pl, pn = pl[keep], pn[keep]
-        o = np.lexsort((pn, pl))
+        o = np.argsort(pl, kind="stable")
         self._lp_lab, self._lp_piece = pl[o], pn[o]
         eu, ev = [], []
         d = 1
@@ -436,9 +449,13 @@ class Segmentation:
             eu.append(self._lp_piece[:-d][same])
             ev.append(self._lp_piece[d:][same])
             d += 1
-        oc = np.argsort(self._piece_cells, kind="stable")
-        sc = self._piece_cells[oc]
-        pc = np.repeat(np.arange(G), np.diff(self._piece_ptr))[oc]
+        # Only region corner cells lie on two parts.
+        r, c = np.divmod(cell, W)
+        s = N - 1
+        corner = ((r % s == 0) | (r == H - 1)) & ((c % s == 0) | (c == W - 1))
+        pc = np.repeat(np.arange(G), np.diff(self._piece_ptr))[corner]
+        oc = np.argsort(cell[corner], kind="stable")
+        sc, pc = cell[corner][oc], pc[oc]
         dup = sc[1:] == sc[:-1]
         eu.append(pc[:-1][dup])
         ev.append(pc[1:][dup])
@@ -696,7 +713,7 @@ class Segmentation:
             finish[:-1] = begin[1:]
             first = np.maximum.accumulate(np.where(begin, q, 0))
             last = np.minimum.accumulate(np.where(finish, q, P)[::-1])[::-1]
-            lv = lab[regs][:, u, v]
+            lv = lab[regs[:, None], u, v]
             free = lv > 0
             li = np.maximum.accumulate(np.where(free, q, -1), axis=1)
             ri = np.minimum.accumulate(np.where(free, q, P)[:, ::-1], axis=1)[:, ::-1]
@@ -724,8 +741,10 @@ class Segmentation:
         K, N, _ = lab.shape
         if self.params.nodes == "components":
             er, ec, goal_tiles, goal_lab = self._exit_cells(goal)
-            near = self._nearest_free[:, np.arange(K)[:, None, None], er, ec]
-            m = (lab == near[0]) | (lab == near[1])
+            idx = (np.arange(K, dtype=er.dtype)[:, None, None] * N + er) * N + ec
+            near = self._nearest_free.reshape(2, -1)
+            m = lab == np.take(near[0], idx)
+            m |= lab == np.take(near[1], idx)
         else:
             exit_k, goal_tiles, goal_lab = self._exit_parts(goal)
             m = self._touch[lab, np.maximum(exit_k, 0)]
