@@ -31,14 +31,18 @@ route is recomputed from the UAV's cell at each switch. A border part can sit st
 obstacle inside a region (the pull then pins the UAV against it), so with ``refine`` (default on)
 a UAV that gains no ``0.25`` cell toward its target over ``stuck`` cells of travel follows the
 finest segmentation's route (N=3, λ=1: border parts every two cells) until it holds or has passed
-that coarse part, then resumes the coarse route. Steering uses only the segmentations'
-connectivity (routes on border graphs); the geodesic field is used only by the shared trap test,
-identically for both planners. The revisit test's state includes the current target and level.
+that coarse part, then resumes the coarse route. The border graphs' nodes are ``nodes`` =
+``components`` by default (parts split into their connected pieces, so a route never crosses a
+wall) or ``paper`` (Algorithm 1's parts). With ``escape`` (default on) a UAV pinned against an
+obstacle follows its boundary (:class:`_Escape`). Steering uses only the segmentations'
+connectivity (routes on border graphs) and the obstacle geometry of the motion check; the
+geodesic field is used only by the shared trap test, identically for both planners. The revisit
+test's state includes the current target, level and boundary-following side.
 
 Defaults (cells): step 0.2, k_att 1, k_rep 0.02, rho0 0.5, goal_tol 0.5, arrive_tol 0.5, window =
 (H + W) / step steps, min_gain 0.5, revisit_tol step / 50, max_steps = 6 (H + W) / step; APF-RS's
 region size N and parts λ from the world's ``metadata["segmentation"]`` (else 6 and 2), or given;
-refine on, stuck 3 cells.
+nodes components; refine on, stuck 3 cells; escape on.
 k_rep and rho0 are chosen so that a one-cell corridor, the narrowest passage of a grid world, is
 passable for the default disc: on a corridor's centre line (disc edge 0.25 cell from each wall)
 each wall pushes 0.64, less than the unit pull, and the two cancel; one wall's push exceeds the
