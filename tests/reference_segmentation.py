@@ -150,12 +150,15 @@ def reference_segment(occ: np.ndarray, N: int, lam: int, goal: tuple[int, int] |
     return out
 
 
-def reference_multiplier(occ: np.ndarray, regions: list[dict], borders: list, goal: tuple[int, int]) -> np.ndarray:
-    """DESIGN.md's Markov reading, cell by cell."""
+def reference_multiplier(occ: np.ndarray, regions: list[dict], borders: list, goal: tuple[int, int],
+                         nodes: str = "paper") -> np.ndarray:
+    """DESIGN.md's Markov reading, cell by cell. ``paper``: 1 when the cell's component touches the
+    exit part; ``components``: when it holds the exit part's free cell nearest the exit cell along
+    the part (either one on a tie)."""
     H, W = occ.shape
     m = np.zeros((H, W), dtype=np.uint8)
     for reg, bs in zip(regions, borders):
-        owner = {cell: k for k, cells in enumerate(bs) for cell in cells}
+        owner = {cell: (k, q) for k, cells in enumerate(bs) for q, cell in enumerate(cells)}
         goal_side = flood(occ, reg, [goal]) if in_region(reg, goal) else None
         for r in range(*reg["rows"]):
             for c in range(*reg["cols"]):
@@ -164,9 +167,13 @@ def reference_multiplier(occ: np.ndarray, regions: list[dict], borders: list, go
                 if goal_side is not None:
                     v = (r, c) in goal_side
                 else:
-                    k = owner[exit_cell(reg, (r, c), goal)]
+                    k, q = owner[exit_cell(reg, (r, c), goal)]
                     reached = flood(occ, reg, [(r, c)])
-                    v = any(cell in reached for cell in bs[k])
+                    if nodes == "paper":
+                        v = any(cell in reached for cell in bs[k])
+                    else:
+                        free = [(abs(x - q), cell) for x, cell in enumerate(bs[k]) if not occ[cell]]
+                        v = bool(free) and any(cell in reached for d, cell in free if d == min(free)[0])
                 m[r, c] = max(m[r, c], int(v))
     return m
 
@@ -185,13 +192,19 @@ def reference_route_exists(ref: dict, occ: np.ndarray, start: tuple[int, int], g
                 parts |= {row[k] for k, cells in enumerate(bs) if any(x in comp for x in cells)}
         return parts, comps
 
+    return _graph_route_exists(touched, start, goal, [tuple(e) for e in ref["edges"]])
+
+
+def _graph_route_exists(touched, start: tuple[int, int], goal: tuple[int, int], edges: list) -> bool:
+    """Whether the start's and the goal's components share a region, or a breadth-first search over
+    ``edges`` joins a node the start touches to one the goal touches (``touched(cell)`` gives the
+    nodes and the cell's components)."""
     sp, scomps = touched(start)
     gp, _ = touched(goal)
     if any(goal in comp for comp in scomps):
         return True
     adj: dict = {}
-    for e in ref["edges"]:
-        x, y = tuple(e)
+    for x, y in edges:
         adj.setdefault(x, set()).add(y)
         adj.setdefault(y, set()).add(x)
     seen = set(sp)
@@ -241,32 +254,8 @@ def reference_pieces(occ: np.ndarray, ref: dict, goal: tuple[int, int] | None = 
                 edges.add((a, b))
     out = {"pieces": pieces, "edges": edges, "comp": comp}
     if goal is not None:
-        out["multiplier"] = reference_components_multiplier(occ, regions, borders, goal)
+        out["multiplier"] = reference_multiplier(occ, regions, borders, goal, "components")
     return out
-
-
-def reference_components_multiplier(occ: np.ndarray, regions: list[dict], borders: list,
-                                    goal: tuple[int, int]) -> np.ndarray:
-    """The ``components`` multiplier, cell by cell: 1 when the cell's component holds the free cell
-    of the exit part nearest the exit cell along the part (either one on a tie)."""
-    H, W = occ.shape
-    m = np.zeros((H, W), dtype=np.uint8)
-    for reg, bs in zip(regions, borders):
-        owner = {cell: (k, q) for k, cells in enumerate(bs) for q, cell in enumerate(cells)}
-        goal_side = flood(occ, reg, [goal]) if in_region(reg, goal) else None
-        for r in range(*reg["rows"]):
-            for c in range(*reg["cols"]):
-                if occ[r, c]:
-                    continue
-                if goal_side is not None:
-                    v = (r, c) in goal_side
-                else:
-                    k, q = owner[exit_cell(reg, (r, c), goal)]
-                    free = [(abs(x - q), cell) for x, cell in enumerate(bs[k]) if not occ[cell]]
-                    reached = flood(occ, reg, [(r, c)])
-                    v = bool(free) and any(cell in reached for d, cell in free if d == min(free)[0])
-                m[r, c] = max(m[r, c], int(v))
-    return m
 
 
 def reference_pieces_route_exists(occ: np.ndarray, ref: dict, pieces: dict, start: tuple[int, int],
@@ -279,22 +268,4 @@ def reference_pieces_route_exists(occ: np.ndarray, ref: dict, pieces: dict, star
         comps = [flood(occ, reg, [cell]) for reg in ref["regions"] if in_region(reg, cell)]
         return {a for a, (p, _) in enumerate(pieces["pieces"]) if any(p <= comp for comp in comps)}, comps
 
-    sp, scomps = touched(start)
-    gp, _ = touched(goal)
-    if any(goal in comp for comp in scomps):
-        return True
-    adj: dict = {}
-    for x, y in pieces["edges"]:
-        adj.setdefault(x, set()).add(y)
-        adj.setdefault(y, set()).add(x)
-    seen = set(sp)
-    waiting = deque(sp)
-    while waiting:
-        x = waiting.popleft()
-        if x in gp:
-            return True
-        for y in adj.get(x, ()):
-            if y not in seen:
-                seen.add(y)
-                waiting.append(y)
-    return False
+    return _graph_route_exists(touched, start, goal, list(pieces["edges"]))
