@@ -93,6 +93,12 @@ class Entry:
         """
         out = {"kind": self.kind, "name": self.name, "params": self.params,
                "budget": {"time_s": self.budget.time_s, "steps": self.budget.steps}}
+        if self.kind == "planner":
+            from .planner_registry import planner_key_parts
+
+            out["params"], changed = planner_key_parts(self.name, self.params)
+            if changed:
+                out["changed_defaults"] = changed
         if self.kind == "agent":
             if self.batch is not None:
                 out["batch"] = self.batch

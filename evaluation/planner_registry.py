@@ -86,6 +86,9 @@ class PlannerSpec:
     factory: Callable[[dict[str, Any]], Planner]
     available: bool = True
     unavailable_reason: str = ""
+    #: Parameters added (or whose default changed) after results were stored, with the value that
+    #: reproduces the old behaviour: a run key names them while they resolve to anything else.
+    added: tuple[tuple[str, Any], ...] = ()
 
     def schema(self) -> dict[str, Any]:
         return {"name": self.name, "summary": self.summary, "available": self.available,
@@ -206,7 +209,8 @@ def _registry() -> dict[str, PlannerSpec]:
     specs["apf"] = PlannerSpec("apf", "artificial potential field toward the goal (trapped by local minima)",
                                _apf_params(False), _apf_factory(False))
     specs["apf-rs"] = PlannerSpec("apf-rs", "APF pulled along the region-segmentation border-part route",
-                                  _apf_params(True), _apf_factory(True))
+                                  _apf_params(True), _apf_factory(True),
+                                  added=(("nodes", "paper"), ("escape", False)))
     return specs
 
 
@@ -251,3 +255,19 @@ def make_planner(name: str, params: dict[str, str | float | int] | None = None) 
         if isinstance(v, float) and not math.isfinite(v):
             raise ParameterError(f"parameter {k}={v}: must be finite")
     return spec.factory(values)
+
+
+def planner_key_parts(name: str, params: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """What of planner ``name``'s ``params`` (as written) enters a run key, given its added
+    parameters (``PlannerSpec.added``): the written params less those written at their old value,
+    and the added parameters that resolve (written or by default) to anything else. So stored runs
+    keep their keys exactly while a run's behaviour is the old one, and a changed default never
+    reuses runs stored under the old one."""
+    spec = _specs().get(name)
+    if spec is None or not spec.added:
+        return params, {}
+    known = {p.name: p for p in spec.params}
+    old = dict(spec.added)
+    resolved = {k: known[k].parse(params[k]) if k in params else known[k].default for k in old}
+    kept = {k: v for k, v in params.items() if not (k in old and resolved[k] == old[k])}
+    return kept, {k: v for k, v in resolved.items() if v != old[k]}

@@ -81,3 +81,22 @@ def test_astar_through_the_registry_is_validated_for_the_disc() -> None:
     crash = make_planner("astar", {"radius": "0.6"})
     res2 = crash.plan(w2, Budget(), seed=0)
     assert res2.outcome is Outcome.CRASHED and "clearance" in res2.stats["invalid_reason"]
+
+
+def _apf_rs_key(params: str) -> str:
+    from evaluation.experiment import parse_experiment, run_key
+
+    text = f'name = "e"\n[budget]\ntime_s = 1.0\n[[planner]]\nname = "apf-rs"\nworlds = ["fig13"]\nseeds = 1\n{params}'
+    entry = parse_experiment(text).entries[0]
+    return run_key(entry, "fig13", "5c57bfd590389784", 0)     # fig13's content hash, as stored
+
+
+def test_added_planner_parameters_keep_old_run_keys_only_for_the_old_behaviour() -> None:
+    # keys stored in results/table6.db before APF-RS had `nodes` and `escape` (then: paper, off)
+    assert _apf_rs_key('params = { refine = false, nodes = "paper", escape = false }') == "027a9b93de636c91989b"
+    assert _apf_rs_key('params = { nodes = "paper", escape = "off" }') == "29a840c7a1c874652c6d"
+    # the new defaults (components, escape on) are another behaviour: another key
+    assert _apf_rs_key("") != "29a840c7a1c874652c6d"
+    assert _apf_rs_key("params = { refine = false }") != "027a9b93de636c91989b"
+    assert _apf_rs_key('params = { refine = false, escape = false }') not in ("027a9b93de636c91989b",
+                                                                            _apf_rs_key("params = { refine = false }"))
