@@ -97,12 +97,17 @@ class GridAgentBackend:
     def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
         """Every setting a run of this config uses, defaults included, plus the trainer revision.
 
-        It goes into the run key, so a changed default or trainer never reuses stale stored runs.
+        It goes into the run key, so a changed default or trainer never reuses stale stored runs;
+        settings added later are left out while at their old value (:data:`learned.settings.ADDED_SETTINGS`),
+        so the keys of runs stored before they existed stay valid.
         """
         from dataclasses import asdict
 
+        from learned.settings import without_added
+
         agent, rew = self.split(config)
-        return {self.revision_key: self.revision(), self.config_key: asdict(agent), "reward": asdict(rew)}
+        return {self.revision_key: self.revision(), self.config_key: without_added(asdict(agent)),
+                "reward": without_added(asdict(rew))}
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
         from learned.gridenv import grid_dynamics

@@ -18,17 +18,33 @@
   multiplier of :mod:`worldgen.segmentation` (``rs_reading='markov'``: a function of the cell;
   ``'entry'``: of the cell and the border part the agent entered its region through).
 
-Two readings turn the reward map into a per-step reward (DESIGN.md):
+Three readings turn the reward map into a per-step reward (DESIGN.md):
 
 * ``literal``: the step ``s → s'`` earns ``R(s')`` (after RS), ``R_crash`` on a crash, ``R_reach``
   on reaching the goal.
 * ``potential``: ``Φ = R`` (after RS) is a potential and a step earns ``γ Φ(s') − Φ(s)`` (Ng,
-  Harada & Russell 1999). Terminal states have ``Φ = 0``: a crash that ends the episode earns
-  ``R_crash − Φ(s)`` and reaching the goal ``R_reach − Φ(s)``; so the shaped return of any episode is
-  its traditional return minus ``Φ(s_0)`` (exactly, with ``γ = 1``, or discounted telescoping), the
-  optimal policy is the traditional one, and no loop can earn reward. A crash that does *not* end
-  the episode (the env's ``refuse`` mode, ``crash_ends=False``) leaves the agent in ``s`` and earns
-  ``R_crash + γΦ(s) − Φ(s)``.
+  Harada & Russell 1999). A crash that ends the episode ends at ``Φ = 0`` and earns
+  ``R_crash − Φ(s)``; reaching the goal earns ``R_reach + γ Φ(goal) − Φ(s)``, where ``goal_phi``
+  sets the goal's potential: ``zero`` (the textbook terminal ``Φ = 0``) or ``map`` (the goal's own
+  map value ``R(goal)``). The discounted shaped return of an episode ``s_0 … s_T`` telescopes to
+  its unshaped return plus ``γ^T Φ(s_T) − Φ(s_0)``, so with ``goal_phi = map`` every episode that
+  ends at the goal or in a crash earns exactly what the traditional reward with
+  ``R_reach' = R_reach + γ Φ(goal)`` pays, minus the constant ``Φ(s_0)``: the same optimal policy
+  (the goal bonus only grows, and the grid is deterministic) and no loop can earn reward. With
+  ``zero`` the step into the goal pays ``R_reach − Φ(s) ≈ 1 − 4.5`` in open space: Q starts as if
+  at ``Φ`` beside the goal (Wiewiora 2003), where the true value is ≤ ``R_reach``, and learning
+  stalls (measured, docs/rewards.md). A crash that does *not* end the episode (the env's
+  ``refuse`` mode, ``crash_ends=False``) leaves the agent in ``s`` and earns ``R_crash + γΦ(s) − Φ(s)``.
+* ``increment``: the map is read as "the cumulative value of all rewards from the start to the
+  current position", so a step earns the increment ``Φ(s') − Φ(s)`` without γ; reaching the goal
+  earns ``R_reach + Φ(goal) − Φ(s)`` (``goal_phi``, default ``map`` here), a crash that ends the
+  episode ``R_crash − Φ(s)`` and a refused crash ``R_crash``. Undiscounted it telescopes like the
+  potential reading, but an agent with ``γ < 1`` values the early gains of climbing Φ more than the
+  later losses of leaving a high-Φ pocket, so its optimum can be trapped (fig13).
+
+``goal_phi`` defaults to the reading's own default (``zero`` for ``potential``, the stored runs'
+behaviour; ``map`` for ``increment``) and means nothing under ``literal``; a reading other than
+``literal`` needs the cumulative model (the traditional model has no map to read).
 
 Defaults and why: ``R_reach = 1``, ``R_crash = −1`` (the usual unit scale); ``C = 0.5`` (the paper:
 "half or less of the reward value for arriving"); ``l = 1`` (the 3×3 block the 8 moves reach);
@@ -53,7 +69,8 @@ from worldgen.segmentation import SegmentationParams, segment
 from worldgen.world import World
 
 Model = Literal["traditional", "cumulative"]
-Reading = Literal["literal", "potential"]
+Reading = Literal["literal", "potential", "increment"]
+GoalPhi = Literal["zero", "map"]
 RS = Literal["none", "hard", "soft"]
 RSReading = Literal["markov", "entry"]
 
@@ -64,6 +81,7 @@ class RewardConfig:
 
     model: Model = "cumulative"
     reading: Reading = "literal"
+    goal_phi: GoalPhi | None = None   # None: the reading's default (module docstring)
     rs: RS = "none"
     rs_reading: RSReading = "markov"
     r_reach: float = 1.0
@@ -78,7 +96,10 @@ class RewardConfig:
     parts: int = 2
 
     def __post_init__(self) -> None:
-        choices = {"model": ("traditional", "cumulative"), "reading": ("literal", "potential"),
+        if self.goal_phi is None:
+            object.__setattr__(self, "goal_phi", "map" if self.reading == "increment" else "zero")
+        choices = {"model": ("traditional", "cumulative"), "reading": ("literal", "potential", "increment"),
+                   "goal_phi": ("zero", "map"),
                    "rs": ("none", "hard", "soft"), "rs_reading": ("markov", "entry")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -110,6 +131,12 @@ class RewardConfig:
         if self.rs == "none" and self.rs_reading != "markov":
             raise ParameterError(f"rs_reading={self.rs_reading!r} chooses how region segmentation is read; "
                                  "it needs rs = hard or soft")
+        if self.reading != "literal" and self.model != "cumulative":
+            raise ParameterError(f"reading={self.reading!r} reads the cumulative map; the {self.model} model has "
+                                 "none (use reading = literal)")
+        if self.goal_phi != "zero" and self.reading == "literal":
+            raise ParameterError(f"goal_phi={self.goal_phi!r} is the goal's potential; it needs reading = potential "
+                                 "or increment")
         SegmentationParams(self.region, self.parts)
 
     @property
@@ -154,7 +181,8 @@ class GridReward:
     RS multiplier (None without RS), ``arrive`` the value of arriving in each cell (the heat map:
     ``R_reach`` at the goal, ``R_crash`` on obstacles, ``R`` after RS elsewhere; for the ``entry``
     RS reading it uses the Markov multiplier), ``phi`` the potential (``arrive`` on free non-goal
-    cells, 0 at the terminal goal and obstacle cells). ``segmentation`` is kept when RS is used.
+    cells, 0 on obstacle cells, ``phi_goal`` at the goal: 0 for ``goal_phi = zero``, the goal's map
+    value for ``map``). ``segmentation`` is kept when RS is used.
     """
 
     def __init__(self, world: World, cfg: RewardConfig) -> None:
@@ -180,8 +208,9 @@ class GridReward:
             if cfg.rs_reading == "entry":
                 self.entry = self.segmentation.entry_multiplier(world.goal)
         gr, gc = world.goal
+        self.phi_goal = float(value[gr, gc]) if cfg.goal_phi == "map" else 0.0
         phi = np.where(occ, 0.0, value)
-        phi[gr, gc] = 0.0
+        phi[gr, gc] = self.phi_goal
         self.phi = phi
         arrive = np.where(occ, cfg.r_crash, value)
         arrive[gr, gc] = cfg.r_reach
@@ -202,7 +231,7 @@ class GridReward:
 
     def step_reward(self, prev_flat, next_flat, crashed, reached, entry=None, prev_entry=None,
                     crash_ends: bool = True) -> np.ndarray:
-        """Reward of each transition (float64; scalars give a 0-d array).
+        """Reward of each transition (float64; scalars give a 0-d array), under the config's reading.
 
         ``prev_flat``/``next_flat`` are flat cell indices ``row * W + col`` (``next_flat`` is ignored
         on a crash); ``crashed``/``reached`` booleans; ``entry`` the global entry border-part node
@@ -221,10 +250,12 @@ class GridReward:
         if cfg.reading == "literal":
             r = np.where(crashed, cfg.r_crash, np.where(reached, cfg.r_reach, self._value(nxt, ent)))
         else:
+            g = cfg.gamma if cfg.reading == "potential" else 1.0
             phi_prev = self._potential(prev, pent)
             phi_next = self._potential(nxt, ent)
-            crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (cfg.gamma - 1.0) * phi_prev
-            r = np.where(crashed, crash_r, np.where(reached, cfg.r_reach - phi_prev, cfg.gamma * phi_next - phi_prev))
+            crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (g - 1.0) * phi_prev
+            reach_r = cfg.r_reach + g * self.phi_goal - phi_prev
+            r = np.where(crashed, crash_r, np.where(reached, reach_r, g * phi_next - phi_prev))
         return np.asarray(r, dtype=np.float64)
 
     def _potential(self, flat: np.ndarray, entry: np.ndarray | None) -> np.ndarray:

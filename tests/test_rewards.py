@@ -184,7 +184,10 @@ def test_potential_terminal_transitions():
 @pytest.mark.parametrize("kw", [dict(C=0.6), dict(C=0.0), dict(l=-1), dict(omega=1.0), dict(rho=0.0),
                                 dict(omega=1.5), dict(gamma=0.0), dict(r_crash=1.0), dict(model="x"),
                                 dict(model="traditional", rs="hard"), dict(parts=0), dict(region=2),
-                                dict(d_floor=0.0), dict(l=1.5), dict(rs="none", rs_reading="entry")])
+                                dict(d_floor=0.0), dict(l=1.5), dict(rs="none", rs_reading="entry"),
+                                dict(reading="increments"), dict(reading="potential", goal_phi="one"),
+                                dict(goal_phi="map"), dict(model="traditional", reading="potential"),
+                                dict(model="traditional", reading="increment")])
 def test_bad_reward_params(kw):
     with pytest.raises(ParameterError):
         RewardConfig(**kw)
@@ -192,3 +195,87 @@ def test_bad_reward_params(kw):
 
 def test_c_scales_with_r_reach():
     RewardConfig(r_reach=4.0, C=2.0)
+
+
+def _random_path(w, rng, steps):
+    """A random walk of legal moves from a random free cell (cells as (row, col))."""
+    H, W = w.shape
+    free = np.argwhere(~w.occ)
+    cell = tuple(free[rng.integers(len(free))])
+    path = [cell]
+    for _ in range(steps):
+        options = [(cell[0] + dr, cell[1] + dc) for dr, dc in MOVES
+                   if 0 <= cell[0] + dr < H and 0 <= cell[1] + dc < W and not w.occ[cell[0] + dr, cell[1] + dc]
+                   and not (dr and dc and (w.occ[cell[0] + dr, cell[1]] or w.occ[cell[0], cell[1] + dc]))]
+        cell = options[rng.integers(len(options))]
+        path.append(cell)
+    return path
+
+
+def test_goal_phi_defaults_by_reading():
+    assert RewardConfig().goal_phi == "zero"
+    assert RewardConfig(reading="potential").goal_phi == "zero"
+    assert RewardConfig(reading="increment").goal_phi == "map"
+    assert RewardConfig(reading="increment", goal_phi="zero").goal_phi == "zero"
+
+
+def test_goal_phi_map_terminal_transitions():
+    w = _u_world()
+    g = build_grid_reward(w, RewardConfig(reading="potential", goal_phi="map"))
+    W = w.shape[1]
+    s = 6 * W + 14
+    phi, phi_goal = g.phi[6, 14], g.phi[w.goal]
+    assert phi_goal == pytest.approx(g.base[w.goal]) and phi_goal > 0 and g.phi_goal == phi_goal
+    assert float(g.step_reward(s, 6 * W + 15, False, True)) == pytest.approx(1.0 + 0.95 * phi_goal - phi)
+    assert float(g.step_reward(s, s, True, False)) == pytest.approx(-1.0 - phi)        # crash end: Φ = 0
+    assert float(g.step_reward(s, s - 1, False, False)) == pytest.approx(0.95 * g.phi[6, 13] - phi)
+
+
+def test_increment_transitions_by_hand():
+    w = _u_world()
+    g = build_grid_reward(w, RewardConfig(reading="increment"))
+    W = w.shape[1]
+    s = 6 * W + 14
+    phi, phi_goal = g.phi[6, 14], g.base[w.goal]
+    assert g.phi[w.goal] == pytest.approx(phi_goal)
+    assert float(g.step_reward(s, s - 1, False, False)) == pytest.approx(g.phi[6, 13] - phi)   # no γ
+    assert float(g.step_reward(s, 6 * W + 15, False, True)) == pytest.approx(1.0 + phi_goal - phi)
+    assert float(g.step_reward(s, s, True, False)) == pytest.approx(-1.0 - phi)
+    assert float(g.step_reward(s, s, True, False, crash_ends=False)) == pytest.approx(-1.0)
+    g0 = build_grid_reward(w, RewardConfig(reading="increment", goal_phi="zero"))
+    assert float(g0.step_reward(s, 6 * W + 15, False, True)) == pytest.approx(1.0 - phi)
+
+
+@pytest.mark.parametrize("rs", ["none", "hard", "soft"])
+@pytest.mark.parametrize("end", ["goal", "crash"])
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), gamma=st.floats(0.5, 1.0))
+def test_goal_phi_map_equals_traditional_with_bigger_reach(rs, end, seed, gamma):
+    """Potential with Φ(goal) = map: the discounted return of any path ending at the goal (or in a
+    crash) is the traditional one with R_reach' = R_reach + γ Φ(goal), minus Φ(s_0)."""
+    w = _u_world()
+    rng = np.random.default_rng(seed)
+    H, W = w.shape
+    g = build_grid_reward(w, RewardConfig(reading="potential", goal_phi="map", gamma=gamma, rs=rs))
+    path = _random_path(w, rng, int(rng.integers(1, 25)))
+    flat = np.array([r * W + c for r, c in path])
+    goal = w.goal[0] * W + w.goal[1]
+    if (flat == goal).any():                        # stop before the walk first reaches the goal
+        flat = flat[: int(np.argmax(flat == goal))]
+    if len(flat) < 1:
+        return
+    n = len(flat)                                   # moves among the walk's cells, then the last step
+    prev, nxt = flat[:-1], flat[1:]
+    crashed = np.zeros(n - 1, bool)
+    reached = np.zeros(n - 1, bool)
+    last_crash, last_reach = end == "crash", end == "goal"
+    prev = np.append(prev, flat[-1])
+    nxt = np.append(nxt, goal if last_reach else flat[-1])
+    crashed = np.append(crashed, last_crash)
+    reached = np.append(reached, last_reach)
+    r = g.step_reward(prev, nxt, crashed, reached)
+    disc = gamma ** np.arange(n)
+    shaped = float((disc * r).sum())
+    r_reach2 = 1.0 + gamma * g.phi_goal
+    trad = disc[-1] * (r_reach2 if last_reach else -1.0)
+    assert shaped == pytest.approx(trad - g.phi.reshape(-1)[flat[0]], abs=1e-9)
