@@ -127,15 +127,18 @@ class GridAgentBackend:
             outcome = Outcome(res.rollout.outcomes[k])
             reason = {"trapped": "greedy policy revisits a state or hits the step cap",
                       "crashed": "greedy policy moves into an obstacle or off the map"}.get(outcome.value, "")
+            params = {**config, "converge_on": agent.converge_on, "keep": agent.keep}
             pr = PlanResult(f"{self.algo}", outcome, traj, trajectory_length(traj), infer_s, cells,
-                            {"reason": reason} if reason else {}, dict(config))
+                            {"reason": reason} if reason else {}, params)
             conv = int(res.episodes_to_converge[k])
+            curve = {"return": res.returns[k], "success": res.success[k], "steps": res.steps[k],
+                     "epsilon": res.epsilon[k] if np.ndim(res.epsilon) == 2 else res.epsilon}
+            if res.greedy is not None:
+                curve["greedy"] = res.greedy[k]
             out.append(AgentRun(
                 seed=int(s), result=pr, train_episodes=int(res.config.episodes),
                 env_steps=int(np.nansum(res.steps[k])), train_wall_s=float(res.wall_s) / m,
-                episodes_to_converge=None if conv < 0 else conv,
-                curve={"return": res.returns[k], "success": res.success[k], "steps": res.steps[k],
-                       "epsilon": res.epsilon[k] if np.ndim(res.epsilon) == 2 else res.epsilon},
+                episodes_to_converge=None if conv < 0 else conv, curve=curve,
                 stats={"agent_steps_per_s_batch": res.agent_steps_per_s}))
         return out
 

@@ -5,9 +5,11 @@ tests check it transition for transition). All agents share one read-only world 
 each has its own state (its cell, plus the entry border under the entry RS reading: a state id
 of :class:`learned.gridenv.GridDynamics`), step counter and episode counter. An agent whose
 episode ends is reset to the start inside the same :meth:`BatchedGridEnv.step` call, so agents
-whose episodes end at different times keep stepping in lockstep. The environment itself is
-deterministic (fixed start); the agents' randomness lives in their own streams
-(:mod:`learned.dqn.rng`).
+whose episodes end at different times keep stepping in lockstep. With the fixed start the
+environment is deterministic; with exploring starts (``start="random"``) agent k's n-th episode
+starts where :class:`learned.gridenv.ExploringStarts` draws it from ``seeds[k]`` (as the single
+env with ``start_seed=seeds[k]`` does); the agents' other randomness lives in their own streams
+(:mod:`learned.rng`).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import numpy as np
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .gridenv import CrashMode, env_setup, transition_reward
+from .gridenv import CrashMode, ExploringStarts, StartMode, env_setup, transition_reward
 
 
 @dataclass
@@ -52,13 +54,19 @@ class BatchedGridEnv:
     """``agents`` independent grid-MDP episodes on one world (see the module docstring)."""
 
     def __init__(self, world: World, agents: int, reward: Any = None, reward_config: Any = None,
-                 step_cap: int | None = None, crash: CrashMode = "end") -> None:
+                 step_cap: Any = None, crash: CrashMode = "end", start: StartMode = "fixed",
+                 seeds: Any = None) -> None:
         if int(agents) < 1:
             raise ParameterError(f"number of agents must be at least 1, got {agents!r}")
         self.world = world
         self.agents = int(agents)
-        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
+        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash, start)
         self.crash_mode: CrashMode = crash
+        self.starts = None
+        if start == "random":
+            if seeds is None or len(seeds) != self.agents:
+                raise ParameterError("exploring starts need one seed per agent")
+            self.starts = ExploringStarts(self.dynamics, seeds)
         self.state = np.full(self.agents, self.dynamics.start_state, dtype=np.int64)
         self.t = np.zeros(self.agents, dtype=np.int64)
         self.ret = np.zeros(self.agents, dtype=np.float64)
@@ -66,11 +74,18 @@ class BatchedGridEnv:
 
     def reset(self) -> np.ndarray:
         """Put every agent at the start; returns the (agents,) state ids."""
-        self.state[:] = self.dynamics.start_state
         self.t[:] = 0
         self.ret[:] = 0.0
         self.episodes[:] = 0
+        self.state[:] = self._starts(np.ones(self.agents, dtype=bool))
         return self.state.copy()
+
+    def _starts(self, rows: np.ndarray) -> np.ndarray:
+        """Start states of the next episode of the agents where ``rows`` is True."""
+        if self.starts is None:
+            return np.full(int(rows.sum()), self.dynamics.start_state, dtype=np.int64)
+        idx = np.flatnonzero(rows)
+        return self.starts.draw(idx, self.episodes[idx])
 
     def select(self, keep: np.ndarray) -> None:
         """Keep only the agents where ``keep`` is True (their positions and counters, in order)."""
@@ -78,6 +93,8 @@ class BatchedGridEnv:
         self.t = self.t[keep]
         self.ret = self.ret[keep]
         self.episodes = self.episodes[keep]
+        if self.starts is not None:
+            self.starts.select(keep)
         self.agents = int(self.state.shape[0])
 
     def step(self, actions: np.ndarray) -> BatchStep:
@@ -92,10 +109,12 @@ class BatchedGridEnv:
         done = terminated | truncated
         ep_ret = self.ret.copy()
         ep_steps = self.t.copy()
-        state = np.where(done, self.dynamics.start_state, tr.next_state)
-        self.state = state
         self.t[done] = 0
         self.ret[done] = 0.0
         self.episodes += done
+        state = tr.next_state.copy()
+        if done.any():
+            state[done] = self._starts(done)
+        self.state = state
         return BatchStep(tr.prev_state, tr.next_state, tr.prev_flat, tr.next_flat, reward, crashed, reached,
                          terminated, truncated, done, state.copy(), ep_ret, ep_steps)

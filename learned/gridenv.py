@@ -28,8 +28,16 @@ RS) the state id is the flat cell and the observation ``[x, y]``, as before.
 
 An episode ends (``terminated``) on reaching the goal or on a crash; with ``crash="refuse"`` a
 crash instead leaves the agent where it was, pays the crash reward and the episode goes on. The
-step cap ends an episode with ``truncated`` (the value of the last state is still bootstrapped).
-When a move crashes, the transition's next state is the state it started from.
+step cap ends an episode with ``truncated`` (the value of the last state is still bootstrapped);
+:func:`resolve_step_cap` is the one rule every env, trainer and rollout uses (None: 2 (H + W),
+``"HW"``: H·W, or a number). When a move crashes, the transition's next state is the state it
+started from.
+
+Exploring starts (``start="random"``, :class:`ExploringStarts`): training episode n of an agent
+starts on a free non-goal cell drawn by draw n of the agent's own ``START`` stream
+(:mod:`learned.rng`), so an agent trained in a batch starts its episodes where it would alone.
+``start="fixed"`` (the default) starts every episode at the world's start; greedy evaluation
+always starts there.
 
 The dynamics (:class:`GridDynamics`, with the entry tracking) are vectorised over any number of
 agents and shared with :mod:`learned.batched_env` and the greedy evaluation rollout
@@ -62,6 +70,7 @@ MOVE_ARRAY = np.array(MOVES, dtype=np.int64)
 MOVE_DXDY = np.array([(dc, dr) for dr, dc in MOVES], dtype=np.float32)
 
 CrashMode = Literal["end", "refuse"]
+StartMode = Literal["fixed", "random"]
 
 
 def default_step_cap(world: World) -> int:
@@ -74,6 +83,25 @@ def default_step_cap(world: World) -> int:
     """
     h, w = world.shape
     return 2 * (h + w)
+
+
+def check_step_cap(step_cap: Any) -> None:
+    """Raise ParameterError unless ``step_cap`` is None, ``"HW"`` or a positive integer."""
+    if step_cap is None or (isinstance(step_cap, str) and step_cap.upper() == "HW"):
+        return
+    if isinstance(step_cap, bool) or not isinstance(step_cap, (int, np.integer)) or int(step_cap) < 1:
+        raise ParameterError(f"step cap must be a positive integer or 'HW' (H·W), got {step_cap!r}")
+
+
+def resolve_step_cap(world: World, step_cap: Any) -> int:
+    """The step cap of an episode on ``world``: None -> :func:`default_step_cap` (2 (H + W)),
+    ``"HW"`` -> H·W (room for a random walker to find the goal), a number -> itself."""
+    check_step_cap(step_cap)
+    if step_cap is None:
+        return default_step_cap(world)
+    if isinstance(step_cap, str):
+        return int(world.shape[0] * world.shape[1])
+    return int(step_cap)
 
 
 def position_table(shape: tuple[int, int]) -> np.ndarray:
@@ -230,6 +258,30 @@ class GridDynamics:
         return Transition(states, nstate, flat, nxt, crashed, reached, node[states], node[nstate])
 
 
+class ExploringStarts:
+    """Seeded exploring starts (module docstring): the start state of episode n of each agent."""
+
+    def __init__(self, dynamics: GridDynamics, seeds: Any) -> None:
+        from learned.rng import START, stream_key
+
+        free = np.flatnonzero(~dynamics.occ.reshape(-1))
+        self.cells = free[free != dynamics.goal_flat]
+        if self.cells.size == 0:
+            raise ParameterError("exploring starts need a free cell other than the goal")
+        self.keys = stream_key(np.atleast_1d(np.asarray(seeds, dtype=np.uint64)), START)
+
+    def select(self, keep: np.ndarray) -> None:
+        """Keep only the agents where ``keep`` is True."""
+        self.keys = self.keys[keep]
+
+    def draw(self, rows: np.ndarray, episode: np.ndarray) -> np.ndarray:
+        """Start state ids (free non-goal cells, no entry yet) of episode ``episode`` of agents ``rows``."""
+        from learned.rng import uniform_at
+
+        u = uniform_at(self.keys[rows], episode)
+        return self.cells[np.minimum((u * self.cells.size).astype(np.int64), self.cells.size - 1)]
+
+
 def uses_entry_reading(reward_config: Any) -> bool:
     """Whether a reward config (RewardConfig, its dict, or None) asks for the entry RS reading
     (region segmentation on and ``rs_reading="entry"``; without RS the reading has no effect)."""
@@ -285,8 +337,14 @@ def make_grid_reward(world: World, config: Any) -> Any:
     return build_grid_reward(world, config)
 
 
-def env_setup(world: World, reward: Any, reward_config: Any, step_cap: int | None,
-              crash: str) -> tuple[Any, GridDynamics, int]:
+def check_start(start: Any) -> None:
+    """Raise ParameterError unless ``start`` is a start mode."""
+    if start not in ("fixed", "random"):
+        raise ParameterError(f"start mode must be 'fixed' or 'random' (exploring starts), got {start!r}")
+
+
+def env_setup(world: World, reward: Any, reward_config: Any, step_cap: Any, crash: str,
+              start: str = "fixed") -> tuple[Any, GridDynamics, int]:
     """Validate the settings shared by the single and batched envs; (reward, dynamics, step cap).
 
     ``reward`` None builds it from ``reward_config`` (None = ``RewardConfig()`` defaults). The
@@ -294,16 +352,15 @@ def env_setup(world: World, reward: Any, reward_config: Any, step_cap: int | Non
     """
     if crash not in ("end", "refuse"):
         raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
-    if step_cap is not None and int(step_cap) < 1:
-        raise ParameterError(f"step cap must be a positive integer, got {step_cap!r}")
+    check_step_cap(step_cap)
+    check_start(start)
     if reward is None:
         if reward_config is None:
             from learned.rewards import RewardConfig
 
             reward_config = RewardConfig()
         reward = make_grid_reward(world, reward_config)
-    cap = default_step_cap(world) if step_cap is None else int(step_cap)
-    return reward, grid_dynamics(world, reward), cap
+    return reward, grid_dynamics(world, reward), resolve_step_cap(world, step_cap)
 
 
 class GridNavEnv(gym.Env):
@@ -312,20 +369,25 @@ class GridNavEnv(gym.Env):
     ``world`` is a :class:`World` or a registered world name; ``reward`` an object with
     ``step_reward`` or None to build it from ``reward_config`` (a ``learned.rewards.RewardConfig``;
     None = that class's defaults). The observation is ``[x, y]``, or ``[x, y, j_norm]`` under the
-    entry RS reading; ``info`` has the ``cell``, the ``state`` id and the ``steps`` taken.
+    entry RS reading; ``info`` has the ``cell``, the ``state`` id and the ``steps`` taken. With
+    ``start="random"`` the n-th :meth:`reset` starts episode n on the exploring start of
+    ``start_seed`` (the agent's seed: the batched env's start for that agent and episode).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, world: World | str, reward_config: Any = None, reward: Any = None,
-                 step_cap: int | None = None, crash: CrashMode = "end") -> None:
+                 step_cap: Any = None, crash: CrashMode = "end", start: StartMode = "fixed",
+                 start_seed: int = 0) -> None:
         if isinstance(world, str):
             from worldgen.registry import load_world
 
             world = load_world(world)
         self.world = world
-        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash)
+        self.reward, self.dynamics, self.step_cap = env_setup(world, reward, reward_config, step_cap, crash, start)
         self.crash_mode: CrashMode = crash
+        self.starts = ExploringStarts(self.dynamics, [start_seed]) if start == "random" else None
+        self._episode = 0
         self._obs_table = self.dynamics.observations()
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(self.dynamics.obs_dim,), dtype=np.float32)
         self.action_space = spaces.Discrete(8)
@@ -343,6 +405,9 @@ class GridNavEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._state = self.dynamics.start_state
+        if self.starts is not None:
+            self._state = int(self.starts.draw(np.zeros(1, dtype=np.int64), np.array([self._episode]))[0])
+        self._episode += 1
         self._t = 0
         return self._obs(), self._info()
 

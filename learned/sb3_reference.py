@@ -2,9 +2,12 @@
 
 Set up as close to trapbench's trainer as SB3 allows: 2-in/8-out MLP (2 × 128 ReLU), Adam at the
 same learning rate, mini-batch 2N, γ, replay capacity N × 100000, learning starts after one
-mini-batch, one gradient step per environment step, hard target copy every ``target_update``
-steps, no gradient clipping, and ε decreased per finished episode (a small subclass; SB3's own
-schedule is per step). Differences SB3 does not let us remove: its TD loss is the Huber
+mini-batch, one gradient step every ``update_every`` environment steps, hard target copy every
+``target_update`` steps, no gradient clipping, and ε decreased per finished episode (a small
+subclass; SB3's own schedule is per step). The env takes the same step cap, crash handling and
+exploring starts (``start = random``: agent seed s starts episode n where trapbench's agent of
+seed s does) as trapbench's trainers, and a potential-reading reward must share the agent's γ.
+Greedy evaluation during training (``eval_every``) is trapbench's only; SB3 has its EvalCallback. Differences SB3 does not let us remove: its TD loss is the Huber
 (smooth L1) loss rather than the squared error of eq. (4), the first ``learning_starts`` actions
 are uniformly random, and its exploration draws come from the global numpy RNG seeded by the
 agent's seed. Each agent is one SB3 model; :func:`train_sb3_agents` runs them in parallel
@@ -29,10 +32,11 @@ from worldgen.errors import ParameterError
 from worldgen.world import World
 
 from .dqn.config import DQNConfig
-from .dqn.metrics import episodes_to_converge
+from .metrics import episodes_to_converge
 from .dqn.nets import Params
-from .dqn.trainer import TrainResult, evaluate_greedy
+from .dqn.trainer import evaluate_greedy
 from .gridenv import GridNavEnv, grid_dynamics, reward_config_dict
+from .lockstep import TrainResult, check_gamma
 
 
 @dataclass
@@ -70,9 +74,13 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
         raise ParameterError("the SB3 reference implements DQN only (its DQN has no Double-DQN option)")
     if cfg.head != "action-out":
         raise ParameterError("the SB3 reference supports only the 2-in/8-out Q head (action-out)")
+    if cfg.eval_every:
+        raise ParameterError("the SB3 reference has no greedy evaluation during training (eval_every = 0)")
     if threads:
         torch.set_num_threads(int(threads))
-    env = GridNavEnv(world, reward_config=reward_config, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash)
+    env = GridNavEnv(world, reward_config=reward_config, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash,
+                     start=cfg.start, start_seed=int(seed))
+    check_gamma(getattr(env.reward, "cfg", None), cfg.gamma)
     E = cfg.episodes
     rec = {k: np.zeros(E, dtype=t) for k, t in
            (("returns", np.float64), ("success", bool), ("crashed", bool), ("steps", np.int64), ("epsilon", np.float64))}
@@ -112,7 +120,7 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
 
     model = _EpisodeEpsDQN(
         "MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.capacity, learning_starts=cfg.learning_starts,
-        batch_size=cfg.batch_size, gamma=cfg.gamma, train_freq=(1, "step"), gradient_steps=1,
+        batch_size=cfg.batch_size, gamma=cfg.gamma, train_freq=(int(cfg.update_every), "step"), gradient_steps=1,
         target_update_interval=cfg.target_update, exploration_fraction=1.0,
         exploration_initial_eps=cfg.eps_start, exploration_final_eps=cfg.eps_min,
         max_grad_norm=float("inf"), policy_kwargs={"net_arch": list(cfg.hidden)}, seed=int(seed) % (2**32),

@@ -12,6 +12,11 @@ from typing import Any
 
 ADDED_SETTINGS: dict[str, Any] = {
     "goal_phi": "zero",
+    "start": "fixed",
+    "eval_every": 0,
+    "converge_on": "training",
+    "keep": "final",
+    "update_every": 1,
 }
 
 

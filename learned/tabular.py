@@ -22,7 +22,9 @@ Per environment step and agent, in this order (the DQN trainer's order, :mod:`le
 3. one-step Watkins Q-learning on that transition (no replay, no target network):
    Q[s, a] += α (r + γ (1 − terminated) max_a' Q[s', a'] − Q[s, a]). Goal and crash ends (with
    ``crash="end"``) are terminal; a step-cap end is not (it still bootstraps), and the agent is
-   reset to the start as in the DQN trainer.
+   reset to the start (or its next exploring start) as in the DQN trainer. Greedy evaluation
+   during training and the kept snapshot: :mod:`learned.lockstep` (the evaluation comes after
+   that step's update).
 
 Agents share nothing but the world and reward table: the update is elementwise over agents
 (fancy indexing on the (M, states, 8) float64 table, no per-agent loop), so an agent trained in
@@ -42,11 +44,10 @@ import torch
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from learned.dqn.config import DQNConfig, EpisodeSchedule
-from learned.dqn.metrics import episodes_to_converge
-from learned.dqn.rng import EXPLORE, TIES, AgentStreams
-from learned.dqn.trainer import EpisodeCurves, LockstepTrainer, Progress, TrainResult, epsilon_greedy
+from learned.dqn.config import DQNConfig
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
+from learned.lockstep import EpisodeCurves, EpisodeSchedule, LockstepTrainer, Progress, TrainResult, epsilon_greedy
+from learned.rng import EXPLORE, TIES, AgentStreams
 
 #: Bump whenever a change alters what tabular training produces for the same config and seed
 #: (the evaluation store keys runs by it, so older stored runs are then not reused).
@@ -68,8 +69,12 @@ class QLearningConfig(EpisodeSchedule):
     eps_step: float = DQNConfig.eps_step
     eps_min: float = DQNConfig.eps_min
     episodes: int = DQNConfig.episodes
-    step_cap: int | None = DQNConfig.step_cap
+    step_cap: int | str | None = DQNConfig.step_cap
     crash: Literal["end", "refuse"] = DQNConfig.crash
+    start: Literal["fixed", "random"] = DQNConfig.start
+    eval_every: int = DQNConfig.eval_every
+    converge_on: Literal["training", "greedy"] = DQNConfig.converge_on
+    keep: Literal["final", "best"] = DQNConfig.keep
     converge_window: int = DQNConfig.converge_window
     converge_threshold: float = DQNConfig.converge_threshold
 
@@ -86,9 +91,9 @@ class QLearningConfig(EpisodeSchedule):
 
     def resolved(self, world: World) -> "QLearningConfig":
         """A copy with the step cap derived from the world when it is ``None``."""
-        from learned.gridenv import default_step_cap
+        from learned.gridenv import resolve_step_cap
 
-        return replace(self, step_cap=self.step_cap or default_step_cap(world))
+        return replace(self, step_cap=resolve_step_cap(world, self.step_cap))
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -143,6 +148,7 @@ class BatchedQLearningTrainer(LockstepTrainer):
         ep_crash = np.zeros(M, dtype=bool)
         td_sq: list[np.ndarray] = []
         de, q, state = self.done_eps, self.q, self.env.reset()
+        best = q.copy() if cfg.keep == "best" else None
         agent_steps = env_steps = 0
         t0 = time.perf_counter()
         while (de < E).any():
@@ -164,20 +170,31 @@ class BatchedQLearningTrainer(LockstepTrainer):
                 curves.record(st, fin, rows[fin], de[fin], ep_crash, eps)
                 de[fin] += 1
             ep_crash[st.done] = False
+            due = self.evaluation.due(fin, de)
+            if due.any():
+                loc = np.flatnonzero(due)
+                roll = evaluate_q_greedy(q[loc], cfg.step_cap, self.env.dynamics)
+                better = self.evaluation.record(loc, de[loc], roll)
+                if best is not None:
+                    best[loc[better]] = q[loc[better]]
             state = st.state
             if progress is not None and env_steps % progress_every == 0:
                 progress(self._snapshot(env_steps, agent_steps, de, curves.success, t0))
         wall = time.perf_counter() - t0
         if progress is not None:
             progress(self._snapshot(env_steps, agent_steps, de, curves.success, t0))
-        rollout = evaluate_q_greedy(q, cfg.step_cap, self.env.dynamics)
-        conv = episodes_to_converge(curves.success, cfg.converge_window, cfg.converge_threshold)
+        kept = q.copy()
+        if best is not None:
+            have = self.evaluation.best_episode > 0
+            kept[have] = best[have]
+        rollout = evaluate_q_greedy(kept, cfg.step_cap, self.env.dynamics)
         rc_dict = reward_config_dict(self.reward_config, self.env.reward)
         losses = np.array(td_sq, dtype=np.float32).reshape(-1, M)
-        return TrainResult(self.world, cfg, self.seeds, [torch.from_numpy(q.copy())], curves.returns, curves.success,
-                           curves.crashed, curves.steps, curves.epsilon, losses, conv, rollout, agent_steps,
-                           env_steps, wall, rc_dict,
-                           {"implementation": "trapbench-tabular", "visits": self.visits.copy()})
+        return TrainResult(self.world, cfg, self.seeds, [torch.from_numpy(kept)], curves.returns, curves.success,
+                           curves.crashed, curves.steps, curves.epsilon, losses, self._converged(curves.success),
+                           rollout, agent_steps, env_steps, wall, rc_dict,
+                           {"implementation": "trapbench-tabular", "visits": self.visits.copy()},
+                           **self._greedy_fields())
 
 
 def train_qlearning(world: World, config: QLearningConfig, seeds: Sequence[int], reward: Any = None,

@@ -15,7 +15,7 @@ from learned.agent_planner import GridAgentPlanner
 from learned.dqn import BatchedDQNTrainer, DQNConfig, episodes_to_converge
 from learned.dqn.nets import init_agent_params, layer_sizes
 from learned.dqn.replay import StackedReplay
-from learned.dqn.rng import EXPLORE, SAMPLE, AgentStreams, init_seed
+from learned.rng import EXPLORE, SAMPLE, AgentStreams, init_seed
 from learned.gridenv import MOVE_DXDY, GridNavEnv
 from worldgen.errors import FileFormatError, ParameterError, WorldError
 from worldgen.planning import Budget, Outcome, Planner

@@ -15,7 +15,7 @@ from evaluation.report import write_report
 from evaluation.runner import run_experiment
 from evaluation.store import Store
 from learned.dqn import BatchedDQNTrainer, DQNConfig
-from learned.dqn.rng import EXPLORE, TIES, AgentStreams
+from learned.rng import EXPLORE, TIES, AgentStreams
 from learned.gridenv import GridDynamics, GridNavEnv, grid_dynamics, transition_reward
 from learned.rewards import RewardConfig, build_grid_reward
 from learned.tabular import TABULAR_REVISION, BatchedQLearningTrainer, QLearningConfig, train_qlearning

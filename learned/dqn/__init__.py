@@ -5,7 +5,7 @@
 TRAINER_REVISION = 2
 
 from .config import DQNConfig
-from .metrics import episodes_to_converge
+from learned.metrics import episodes_to_converge
 from .trainer import BatchedDQNTrainer, Progress, TrainResult, agent_seeds, evaluate_greedy, train_agents
 
 __all__ = ["TRAINER_REVISION", "DQNConfig", "BatchedDQNTrainer", "Progress", "TrainResult", "agent_seeds", "evaluate_greedy",

@@ -6,8 +6,10 @@ mini-batch is 2N = 40 and the replay capacity N × 100000 = 2 000 000 transition
 
 Where the paper is silent (documented choices, docs/dqn.md): Adam with learning rate 1e-3; hard
 target-network copy every 250 gradient updates; learning starts once a mini-batch is stored; one
-gradient update per environment step; step cap 2 (H + W) per episode; 300 episodes; convergence
-= moving average of success over 20 episodes ≥ 0.8 from then on.
+gradient update per environment step (``update_every = 1``); step cap 2 (H + W) per episode; 300
+episodes; fixed start; no greedy evaluation during training; convergence = moving average of
+training success over 20 episodes ≥ 0.8 from then on; the final weights kept. The shared episode
+settings are :class:`learned.lockstep.EpisodeSchedule`'s; named sets of them in :mod:`learned.settings`.
 """
 from __future__ import annotations
 
@@ -17,48 +19,11 @@ from typing import Any, Literal
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
+from learned.lockstep import EpisodeSchedule
+
 Algo = Literal["dqn", "ddqn"]
 #: ``action-in``: the paper's 4-in/1-out Q(x, y, dx, dy); ``action-out``: the usual 2-in/8-out head.
 Head = Literal["action-in", "action-out"]
-
-
-class EpisodeSchedule:
-    """What every grid trainer's config shares (DQN here, tabular Q-learning in
-    :mod:`learned.tabular`): the discount, the per-agent ε schedule, episodes, step cap, crash
-    handling and the convergence rule. Subclasses are dataclasses with these fields."""
-
-    gamma: float
-    eps_start: float
-    eps_step: float
-    eps_min: float
-    episodes: int
-    step_cap: int | None
-    crash: str
-    converge_window: int
-    converge_threshold: float
-
-    def check_episode_settings(self) -> None:
-        """Raise ParameterError naming the first bad shared setting."""
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ParameterError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if self.step_cap is not None and int(self.step_cap) < 1:
-            raise ParameterError(f"step_cap must be a positive integer, got {self.step_cap!r}")
-        if int(self.episodes) < 1:
-            raise ParameterError(f"episodes must be a positive integer, got {self.episodes!r}")
-        if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
-            raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
-                                 f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
-        if self.crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
-        if int(self.converge_window) < 1 or not 0.0 < self.converge_threshold <= 1.0:
-            raise ParameterError("converge_window must be >= 1 and converge_threshold in (0, 1]")
-
-    def epsilon(self, episodes_done: Any) -> Any:
-        """ε for an agent that has finished ``episodes_done`` episodes (scalar or array)."""
-        import numpy as np
-
-        e = self.eps_start - self.eps_step * np.asarray(episodes_done, dtype=np.float64)
-        return np.maximum(self.eps_min, np.round(e, 12))
 
 
 @dataclass(frozen=True)
@@ -81,9 +46,14 @@ class DQNConfig(EpisodeSchedule):
     loss: Literal["squared", "huber"] = "squared"   # TD loss: eq. (4)'s squared error or Huber (SB3's)
     max_grad_norm: float | None = None   # per-agent gradient norm clip; None: no clipping
     learning_starts: int | None = None   # stored transitions before learning; None: batch size
+    update_every: int = 1                # environment steps between gradient updates
     episodes: int = 300
-    step_cap: int | None = None          # None: learned.gridenv.default_step_cap
+    step_cap: int | str | None = None    # None: 2 (H + W); "HW": H·W (learned.gridenv.resolve_step_cap)
     crash: Literal["end", "refuse"] = "end"
+    start: Literal["fixed", "random"] = "fixed"
+    eval_every: int = 0                  # episodes between greedy evaluations; 0: none
+    converge_on: Literal["training", "greedy"] = "training"
+    keep: Literal["final", "best"] = "final"
     converge_window: int = 20
     converge_threshold: float = 0.8
 
@@ -103,6 +73,8 @@ class DQNConfig(EpisodeSchedule):
             v = getattr(self, name)
             if v is not None and int(v) < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if isinstance(self.update_every, bool) or int(self.update_every) != self.update_every or self.update_every < 1:
+            raise ParameterError(f"update_every must be a positive integer, got {self.update_every!r}")
         if int(self.target_update) < 1:
             raise ParameterError(f"target_update must be a positive integer, got {self.target_update!r}")
         if self.loss not in ("squared", "huber"):
@@ -112,13 +84,13 @@ class DQNConfig(EpisodeSchedule):
 
     def resolved(self, world: World) -> "DQNConfig":
         """A copy with every ``None`` replaced by its world-derived default."""
-        from learned.gridenv import default_step_cap
+        from learned.gridenv import resolve_step_cap
 
         n = max(world.shape)
         batch = self.batch_size or 2 * n
         return replace(self, batch_size=batch, capacity=self.capacity or n * 100_000,
                        learning_starts=self.learning_starts or batch,
-                       step_cap=self.step_cap or default_step_cap(world))
+                       step_cap=resolve_step_cap(world, self.step_cap))
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -14,15 +14,17 @@ tests/test_dqn.py follows the same order and random draws and matches update for
 1. two exploration draws u0, u1: with probability ε (u0 < ε) the action is floor(8 u1), else
    argmax_a Q(s, a) (first maximum);
 2. the environment step, the transition (s, a, r, s', terminal) stored;
-3. once ``learning_starts`` transitions are stored, one gradient update on B = batch_size
+3. once ``learning_starts`` transitions are stored, on every ``update_every``-th lockstep step
+   (counted from the first, the same steps for every agent), one gradient update on B = batch_size
    transitions drawn uniformly (B sampling draws): loss = mean over the batch of the squared TD
    error (eq. 4; or Huber, ``config.loss``), optionally each agent's gradient clipped to
    ``config.max_grad_norm``, target r + γ (1 − terminal) max_a' Q⁻(s', a') (DQN) or
    Q⁻(s', argmax_a' Q(s', a')) (Double DQN); Adam step; every ``target_update`` updates the
    target network is set to the online one.
 
-Crashed, goal and step-cap ends reset the agent to the start; only goal and crash ends are
-terminal (a step-cap end still bootstraps).
+Crashed, goal and step-cap ends reset the agent to the start (its next exploring start under
+``start = random``); only goal and crash ends are terminal (a step-cap end still bootstraps).
+Greedy evaluation during training and the kept snapshot: :mod:`learned.lockstep`.
 
 States are the env's state ids (:class:`learned.gridenv.GridDynamics`: the flat cell, or cell and
 entry border under the entry RS reading); replay, the target Q table and the observation table
@@ -31,81 +33,26 @@ entry border under the entry RS reading); replay, the target Q table and the obs
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
 from worldgen.errors import ParameterError
-from worldgen.planning import Outcome
 from worldgen.world import World
 
-from learned.batched_env import BatchStep, BatchedGridEnv
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
+from learned.lockstep import EpisodeCurves, LockstepTrainer, Progress, TrainResult, epsilon_greedy
+from learned.rng import EXPLORE, SAMPLE, AgentStreams, init_seed
 
 from .config import DQNConfig
-from .metrics import episodes_to_converge
 from .numerics import flush_denormals
 from .nets import Params, head_input, init_agent_params, layer_sizes, make_optimizer, q_all, stack_params, td_grads
 from .replay import StackedReplay
-from .rng import EXPLORE, SAMPLE, AgentStreams, init_seed
-
-if TYPE_CHECKING:
-    from learned.tabular import QLearningConfig
 
 
 #: Largest per-run table of target Q values (M × states × 8 float32) kept instead of target passes.
 TARGET_TABLE_BYTES = 256 * 2**20
-
-
-@dataclass
-class Progress:
-    """Snapshot passed to the progress callback."""
-
-    env_steps: int                  # lockstep steps so far
-    agent_steps: int                # transitions of agents still training
-    episodes_done: np.ndarray       # (M,) finished episodes per agent
-    recent_success: float           # mean success over the agents' last few episodes
-    elapsed_s: float
-    total_episodes: int
-
-
-@dataclass
-class TrainResult:
-    """Everything a training run produced (curves are agents × episodes)."""
-
-    world: World
-    config: DQNConfig | QLearningConfig   # the tabular trainer (learned.tabular) returns one too
-    seeds: list[int]
-    params: Params                        # the tabular trainer's: [Q table (M, states, 8) float64]
-    returns: np.ndarray
-    success: np.ndarray
-    crashed: np.ndarray
-    steps: np.ndarray
-    epsilon: np.ndarray
-    losses: np.ndarray              # (updates, M) mean squared TD error per update (NaN: frozen agent)
-    episodes_to_converge: np.ndarray
-    rollout: RolloutResult
-    agent_steps: int
-    env_steps: int
-    wall_s: float
-    reward_config: dict[str, Any] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def agents(self) -> int:
-        return len(self.seeds)
-
-    @property
-    def agent_steps_per_s(self) -> float:
-        return self.agent_steps / self.wall_s if self.wall_s > 0 else float("nan")
-
-    def outcome_counts(self) -> dict[str, int]:
-        out = {o.value: 0 for o in (Outcome.REACHED, Outcome.TRAPPED, Outcome.CRASHED)}
-        for o in self.rollout.outcomes:
-            out[o.value] += 1
-        return out
 
 
 def greedy_policy(params: Params, head: str, obs_table: torch.Tensor) -> Callable[[np.ndarray], np.ndarray]:
@@ -135,58 +82,6 @@ def clip_per_agent(params: Params, max_norm: float) -> None:
     scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
     for p in params:
         p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
-
-
-def epsilon_greedy(explore: AgentStreams, eps: np.ndarray, greedy: np.ndarray) -> np.ndarray:
-    """ε-greedy actions from two draws per agent (step 1 of the module docstring): u0 < ε explores
-    with action floor(8 u1), otherwise the agent's ``greedy`` action."""
-    u = explore.uniform(2)
-    return np.where(u[:, 0] < eps, np.floor(u[:, 1] * 8).astype(np.int64), greedy)
-
-
-class EpisodeCurves:
-    """A batched run's learning curves, agents × episodes: return, success, crash, steps, ε."""
-
-    def __init__(self, agents: int, episodes: int) -> None:
-        self.returns = np.zeros((agents, episodes))
-        self.success = np.zeros((agents, episodes), dtype=bool)
-        self.crashed = np.zeros((agents, episodes), dtype=bool)
-        self.steps = np.zeros((agents, episodes), dtype=np.int64)
-        self.epsilon = np.zeros((agents, episodes))
-
-    def record(self, st: BatchStep, fin: np.ndarray, agents: np.ndarray, episode: np.ndarray,
-               crashed: np.ndarray, eps: np.ndarray) -> None:
-        """Store the episodes that ended in ``st`` where ``fin`` (the env's rows) as episode
-        ``episode`` of ``agents`` (their global rows); ``crashed``/``eps`` are per env row."""
-        self.returns[agents, episode] = st.episode_return[fin]
-        self.success[agents, episode] = st.reached[fin]
-        self.crashed[agents, episode] = crashed[fin]
-        self.steps[agents, episode] = st.episode_steps[fin]
-        self.epsilon[agents, episode] = eps[fin]
-
-
-class LockstepTrainer:
-    """What the batched grid trainers share (this one and :mod:`learned.tabular`'s): one seed per
-    agent, the config resolved on the world, the M-agent env, and the progress snapshot."""
-
-    def __init__(self, world: World, config: Any, seeds: Sequence[int], reward: Any = None,
-                 reward_config: Any = None) -> None:
-        if len(seeds) < 1:
-            raise ParameterError("need at least one agent seed")
-        self.world = world
-        self.cfg = config.resolved(world)
-        self.seeds = [int(s) for s in seeds]
-        self.m = len(self.seeds)          # agents in the batch
-        self.reward_config = reward_config
-        self.env = BatchedGridEnv(world, self.m, reward=reward, reward_config=reward_config,
-                                  step_cap=self.cfg.step_cap, crash=self.cfg.crash)
-
-    def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
-                  t0: float) -> Progress:
-        w = self.cfg.converge_window
-        vals = [success[k, max(0, n - w):n].mean() for k, n in enumerate(done_eps) if n > 0]
-        return Progress(env_steps, agent_steps, done_eps.copy(), float(np.mean(vals)) if vals else 0.0,
-                        time.perf_counter() - t0, self.cfg.episodes)
 
 
 class BatchedDQNTrainer(LockstepTrainer):
@@ -321,6 +216,7 @@ class BatchedDQNTrainer(LockstepTrainer):
         done_global = np.zeros(M, dtype=np.int64)
         losses: list[np.ndarray] = []
         final = [torch.zeros_like(p, requires_grad=False) for p in self.online]
+        best = [torch.zeros_like(p, requires_grad=False) for p in self.online] if cfg.keep == "best" else None
         state = self.env.reset()
         agent_steps = env_steps = 0
         t0 = time.perf_counter()
@@ -347,11 +243,14 @@ class BatchedDQNTrainer(LockstepTrainer):
                 done_global[k] += 1
                 ec[fin] = False
             state = st.state
-            if self.replay.size >= cfg.learning_starts:
+            if self.replay.size >= cfg.learning_starts and (env_steps - 1) % cfg.update_every == 0:
                 full = np.full(M, np.nan, dtype=np.float32)
                 full[gid] = self._update()
                 full[gid[~active]] = np.nan
                 losses.append(full)
+            due = self.evaluation.due(fin, de)
+            if due.any():
+                self._evaluate_during_training(due, gid, de, best)
             just = fin & (de == E)
             if just.any():
                 loc = torch.from_numpy(np.flatnonzero(just))
@@ -378,12 +277,30 @@ class BatchedDQNTrainer(LockstepTrainer):
             for f, p in zip(final, self.online):
                 f[glob] = p[loc].detach()
         params = final
+        if best is not None:
+            have = torch.from_numpy(self.evaluation.best_episode > 0)
+            params = [torch.where(have.view(-1, *([1] * (f.dim() - 1))), b, f) for b, f in zip(best, final)]
         rollout = evaluate_greedy(params, cfg.head, cfg.step_cap, self.env.dynamics)
-        conv = episodes_to_converge(curves.success, cfg.converge_window, cfg.converge_threshold)
         rc_dict = reward_config_dict(self.reward_config, self.env.reward)
         return TrainResult(self.world, cfg, self.seeds, params, curves.returns, curves.success, curves.crashed,
-                           curves.steps, curves.epsilon, np.array(losses, dtype=np.float32).reshape(-1, M), conv,
-                           rollout, agent_steps, env_steps, wall, rc_dict)
+                           curves.steps, curves.epsilon, np.array(losses, dtype=np.float32).reshape(-1, M),
+                           self._converged(curves.success), rollout, agent_steps, env_steps, wall, rc_dict,
+                           **self._greedy_fields())
+
+    def _evaluate_during_training(self, due: np.ndarray, gid: np.ndarray, done_eps: np.ndarray,
+                                  best: list[torch.Tensor] | None) -> None:
+        """Greedy rollouts of the agents where ``due`` (local rows) from the start, recorded; with
+        ``keep = best`` an improved agent's weights are copied into ``best`` (global rows)."""
+        loc = np.flatnonzero(due)
+        with torch.no_grad():
+            sub = [p[torch.from_numpy(loc)].detach() for p in self.online]
+        roll = greedy_rollout(self.env.dynamics, greedy_policy(sub, self.cfg.head, self.obs), len(loc), self.cfg.step_cap)
+        better = self.evaluation.record(gid[loc], done_eps[loc], roll)
+        if best is not None and better.any():
+            glob = torch.from_numpy(gid[loc][better])
+            with torch.no_grad():
+                for b, p in zip(best, sub):
+                    b[glob] = p[torch.from_numpy(np.flatnonzero(better))]
 
 
 def train_agents(world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,

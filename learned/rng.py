@@ -15,8 +15,8 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _INV53 = 1.0 / float(1 << 53)
 
 #: Stream ids: exploration (ε test and random action), replay sampling, weight initialisation,
-#: tie-breaking among equal greedy values (the tabular learner).
-EXPLORE, SAMPLE, INIT, TIES = 1, 2, 3, 4
+#: tie-breaking among equal greedy values (the tabular learner), exploring starts (the env).
+EXPLORE, SAMPLE, INIT, TIES, START = 1, 2, 3, 4, 5
 
 
 def mix64(z: np.ndarray) -> np.ndarray:
@@ -33,6 +33,17 @@ def stream_key(seed: int | np.ndarray, stream: int) -> np.ndarray:
     s = np.asarray(seed, dtype=np.uint64)
     with np.errstate(over="ignore"):
         return mix64(mix64(s) + np.uint64(stream) * _GOLDEN)
+
+
+def uniform_at(keys: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Draw number ``index`` of the streams with ``keys`` (both (K,)): float64 uniform in [0, 1).
+
+    Random access into a counter-based stream: the exploring start of an agent's n-th episode is
+    draw n of its ``START`` stream, whatever the other agents do."""
+    idx = np.asarray(index).astype(np.uint64)
+    with np.errstate(over="ignore"):
+        z = mix64(np.asarray(keys, dtype=np.uint64) + idx * _GOLDEN)
+    return (z >> np.uint64(11)).astype(np.float64) * _INV53
 
 
 def init_seed(seed: int) -> int:

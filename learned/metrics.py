@@ -25,3 +25,19 @@ def episodes_to_converge(success: np.ndarray, window: int, threshold: float) -> 
     first = np.argmax(tail_ok, axis=1)
     out[has] = first[has] + window
     return out
+
+
+def greedy_episodes_to_converge(greedy: np.ndarray) -> np.ndarray:
+    """Episodes to converge on the greedy-evaluation curve (agents × episodes: 1.0 reached, 0.0 not,
+    NaN where not evaluated): the first evaluated episode from which every later evaluation,
+    the last included, reached the goal. 1-based; -1 = never (or never evaluated)."""
+    g = np.atleast_2d(np.asarray(greedy, dtype=np.float64))
+    out = np.full(g.shape[0], -1, dtype=np.int64)
+    for k, row in enumerate(g):
+        idx = np.flatnonzero(~np.isnan(row))
+        if idx.size == 0 or row[idx[-1]] < 1.0:
+            continue
+        fails = idx[row[idx] < 1.0]
+        first = idx[0] if fails.size == 0 else idx[np.searchsorted(idx, fails[-1]) + 1]
+        out[k] = first + 1
+    return out
