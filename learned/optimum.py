@@ -51,10 +51,10 @@ from worldgen.grid import path_length
 from worldgen.planning import Outcome
 from worldgen.world import World
 
-from .gridenv import GridDynamics, default_step_cap, greedy_rollout, grid_dynamics, transition_reward
+from .gridenv import GridDynamics, greedy_rollout, grid_dynamics, resolve_step_cap, transition_reward
 from .rewards import RewardConfig, build_grid_reward
 
-__all__ = ["TransitionTable", "Optimum", "transition_table", "value_iteration", "solve", "resolve_step_cap"]
+__all__ = ["TransitionTable", "Optimum", "transition_table", "value_iteration", "solve"]
 
 
 @dataclass(frozen=True)
@@ -235,22 +235,6 @@ def value_iteration(table: TransitionTable, dynamics: GridDynamics, gamma: float
     return ValueIteration(values, q, int(sweeps), int(evaluations), float(residual), bool(residual <= thresh))
 
 
-def resolve_step_cap(world: World, step_cap: int | str | None) -> int:
-    """The episode step cap: None = the env's default 2 (H + W), ``"HW"`` = H·W, or a positive int."""
-    if step_cap is None:
-        return default_step_cap(world)
-    if isinstance(step_cap, str):
-        if step_cap.strip().upper() == "HW":
-            return int(world.shape[0] * world.shape[1])
-        try:
-            step_cap = int(step_cap)
-        except ValueError:
-            raise ParameterError(f"step cap {step_cap!r}: expected a positive integer or 'HW'") from None
-    if isinstance(step_cap, bool) or int(step_cap) != step_cap or int(step_cap) < 1:
-        raise ParameterError(f"step cap {step_cap!r}: expected a positive integer or 'HW'")
-    return int(step_cap)
-
-
 @dataclass(frozen=True)
 class Optimum:
     """The exact optimum of one (world, reward, crash mode) and its greedy rollout from the start.
@@ -293,7 +277,7 @@ def solve(world: World, reward_config: RewardConfig = RewardConfig(), crash: str
           reward: Any = None) -> Optimum:
     """The optimum of ``world``'s grid MDP under ``reward_config`` (or a built ``reward``) and ``crash``.
 
-    ``step_cap`` (None, ``"HW"`` or an int; :func:`resolve_step_cap`) caps the greedy rollout only
+    ``step_cap`` (None, ``"HW"`` or an int; :func:`learned.gridenv.resolve_step_cap`) caps the greedy rollout only
     (module docstring).
     """
     if crash not in ("end", "refuse"):

@@ -8,7 +8,7 @@ exploration settings:
 - ``crash``: ``end`` (a crash ends the episode, the walker fails) or ``refuse`` (the walker stays);
 - ``step_cap``: the episode's step cap (None = the env's 2 (H + W), ``"HW"`` = H·W, or a number);
 - ``start``: ``fixed`` (the world's start) or ``random`` (exploring starts: the average over the
-  free non-goal cells, the env's uniform start distribution).
+  cells :class:`learned.gridenv.ExploringStarts` draws from uniformly, the free non-goal cells).
 
 Backward dynamic programming over the steps left: with ``h_t(s)`` the probability of reaching the
 goal within ``t`` steps from cell ``s``, ``h_0 = 0`` and
@@ -32,17 +32,15 @@ from numba import njit
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .gridenv import GridDynamics
-from .optimum import resolve_step_cap
+from .gridenv import ExploringStarts, GridDynamics, check_start, resolve_step_cap
 
 __all__ = ["Reach", "reach_probability", "random_walk_tables"]
 
 _CONTINUE, _REACH, _DEAD = 0, 1, 2
 
 
-def random_walk_tables(world: World, crash_ends: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def random_walk_tables(dyn: GridDynamics, crash_ends: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(next cell (n, 8), kind (n, 8): continue / reach / dead, active (n,)) from the env's dynamics."""
-    dyn = GridDynamics.from_world(world)
     n = dyn.num_cells
     cells = np.arange(n, dtype=np.int64)
     nxt = np.empty((n, 8), dtype=np.int64)
@@ -53,7 +51,7 @@ def random_walk_tables(world: World, crash_ends: bool) -> tuple[np.ndarray, np.n
         kind[reached, a] = _REACH
         if crash_ends:
             kind[crashed & ~reached, a] = _DEAD
-    active = ~world.occ.reshape(-1) & (cells != dyn.goal_flat)
+    active = ~dyn.occ.reshape(-1) & (cells != dyn.goal_flat)
     return nxt, kind, active
 
 
@@ -121,22 +119,19 @@ def reach_probability(world: World, crash: str = "end", step_cap: Any = None, st
     """The exact probability that a uniform random walker reaches the goal in one episode (module docstring)."""
     if crash not in ("end", "refuse"):
         raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
-    if start not in ("fixed", "random"):
-        raise ParameterError(f"start mode must be 'fixed' or 'random' (exploring starts), got {start!r}")
+    check_start(start)
     if not rtol >= 0:
         raise ParameterError(f"reach tolerance must be >= 0, got {rtol}")
     cap = resolve_step_cap(world, step_cap)
-    nxt, kind, active = random_walk_tables(world, crash == "end")
-    h, w = world.shape
-    weight = np.zeros(h * w)
+    dyn = GridDynamics.from_world(world)
+    nxt, kind, active = random_walk_tables(dyn, crash == "end")
+    weight = np.zeros(dyn.num_cells)
     if start == "fixed":
-        sr, sc = world.start
-        if world.start == world.goal:
+        if dyn.start_flat == dyn.goal_flat:
             return Reach(1.0, 0.0, 0, cap, crash, start)
-        weight[sr * w + sc] = 1.0
+        weight[dyn.start_flat] = 1.0
     else:
-        if not active.any():
-            raise ParameterError("exploring starts need a free cell other than the goal")
-        weight[active] = 1.0 / np.count_nonzero(active)
+        cells = ExploringStarts(dyn, [0]).cells
+        weight[cells] = 1.0 / cells.size
     p, rest, steps = _walk(nxt, kind, active, weight, int(cap), float(rtol))
     return Reach(float(p), 0.0 if steps >= cap else float(rest), int(steps), cap, crash, start)
