@@ -13,10 +13,11 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
-from learned.rewards import RewardConfig, build_grid_reward
+from learned.rewards import GoalPhi, Model, Reading, RewardConfig, build_grid_reward
 from worldgen.errors import ParameterError
 from worldgen.registry import resolve
 from worldgen.segmentation import Segmentation, SegmentationParams, segment
@@ -37,23 +38,39 @@ def register(wsub: argparse._SubParsersAction) -> None:
 
     r = wsub.add_parser("reward", help="reward map (value of arriving in each cell) as a heat map or JSON")
     r.add_argument("world", metavar="WORLD", help="world name, e.g. fig13, env1, trap:seed=3")
-    r.add_argument("--model", choices=("traditional", "cumulative"), required=True)
-    r.add_argument("--reading", choices=("literal", "potential"), default="literal",
-                   help="per-step reading (the map is R(s'); with 'potential' the picture shows Φ)")
-    r.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
-    d = RewardConfig()
-    r.add_argument("--C", dest="C", type=float, default=d.C, help=f"reward constant C ≤ R_reach/2 (default {d.C})")
-    r.add_argument("--l", dest="l", type=int, default=d.l, help=f"safety range l: (2l+1)² square (default {d.l})")
-    r.add_argument("--omega", type=float, default=d.omega, help=f"soft decision ω in (0, 1) (default {d.omega})")
-    r.add_argument("--rho", type=float, default=d.rho, help=f"soft decision ρ in (0, 1) (default {d.rho})")
-    r.add_argument("--r-reach", type=float, default=d.r_reach, help=f"R_reach (default {d.r_reach})")
-    r.add_argument("--r-crash", type=float, default=d.r_crash, help=f"R_crash (default {d.r_crash})")
-    r.add_argument("--d-floor", type=float, default=d.d_floor, help=f"distance floor in cells (default {d.d_floor})")
-    r.add_argument("--region", type=int, default=None, metavar="N", help="RS region side (default: the world's, else 6)")
-    r.add_argument("--parts", type=int, default=None, metavar="L", help="RS parts per side (default: the world's, else 2)")
+    add_reward_options(r, reading_help="per-step reading (the map is R(s'); other readings show the potential Φ)")
     r.add_argument("-o", "--output", type=Path, default=None, metavar="PNG", help="draw the heat map to this PNG")
     r.add_argument("--json", action="store_true", help="print the map as JSON (key 'reward', H x W, null if not finite)")
     r.set_defaults(handler=cmd_reward)
+
+
+def add_reward_options(p: argparse.ArgumentParser, reading_help: str = "per-step reading of eq. (8)") -> None:
+    """The reward-model options (:class:`learned.rewards.RewardConfig`), shared by the commands
+    that take a reward; :func:`reward_config_from_args` reads them back."""
+    d = RewardConfig()
+    p.add_argument("--model", choices=get_args(Model), required=True)
+    p.add_argument("--reading", choices=get_args(Reading), default="literal", help=reading_help)
+    p.add_argument("--goal-phi", choices=get_args(GoalPhi), default=None,
+                   help="the goal's potential (potential/increment readings; default: the reading's own)")
+    p.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
+    p.add_argument("--C", dest="C", type=float, default=d.C, help=f"reward constant C ≤ R_reach/2 (default {d.C})")
+    p.add_argument("--l", dest="l", type=int, default=d.l, help=f"safety range l: (2l+1)² square (default {d.l})")
+    p.add_argument("--omega", type=float, default=d.omega, help=f"soft decision ω in (0, 1) (default {d.omega})")
+    p.add_argument("--rho", type=float, default=d.rho, help=f"soft decision ρ in (0, 1) (default {d.rho})")
+    p.add_argument("--r-reach", type=float, default=d.r_reach, help=f"R_reach (default {d.r_reach})")
+    p.add_argument("--r-crash", type=float, default=d.r_crash, help=f"R_crash (default {d.r_crash})")
+    p.add_argument("--d-floor", type=float, default=d.d_floor, help=f"distance floor in cells (default {d.d_floor})")
+    p.add_argument("--region", type=int, default=None, metavar="N", help="RS region side (default: the world's, else 6)")
+    p.add_argument("--parts", type=int, default=None, metavar="L", help="RS parts per side (default: the world's, else 2)")
+
+
+def reward_config_from_args(args: argparse.Namespace, world: World, **extra: object) -> RewardConfig:
+    """The RewardConfig of :func:`add_reward_options`' options (N and λ default to the world's);
+    ``extra`` sets further fields (e.g. ``gamma``, ``rs_reading``)."""
+    seg = SegmentationParams.from_metadata(world.metadata, args.region, args.parts)
+    return RewardConfig(model=args.model, reading=args.reading, goal_phi=args.goal_phi, rs=args.rs,
+                        r_reach=args.r_reach, r_crash=args.r_crash, C=args.C, l=args.l, d_floor=args.d_floor,
+                        omega=args.omega, rho=args.rho, region=seg.region, parts=seg.parts, **extra)
 
 
 def _prepare_output(path: Path) -> Path:
@@ -207,12 +224,9 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
 
 def cmd_reward(args: argparse.Namespace) -> int:
     world = resolve(args.world).world
-    seg = SegmentationParams.from_metadata(world.metadata, args.region, args.parts)
-    cfg = RewardConfig(model=args.model, reading=args.reading, rs=args.rs, r_reach=args.r_reach,
-                       r_crash=args.r_crash, C=args.C, l=args.l, d_floor=args.d_floor, omega=args.omega,
-                       rho=args.rho, region=seg.region, parts=seg.parts)
+    cfg = reward_config_from_args(args, world)
     gr = build_grid_reward(world, cfg)
-    values = gr.phi if cfg.reading == "potential" else gr.arrive
+    values = gr.phi if cfg.reading != "literal" else gr.arrive
     if args.output is not None:
         path = _prepare_output(args.output)
         draw_reward(world, values, cfg, path)
@@ -240,7 +254,7 @@ def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path)
     data = np.ma.masked_where(world.occ, values)
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad=(0.35, 0.35, 0.35))
     im = ax.imshow(data, extent=(0, W, H, 0), cmap=cmap, interpolation="nearest")
-    fig.colorbar(im, ax=ax, label="potential Φ(s)" if cfg.reading == "potential" else "reward of arriving R(s')")
+    fig.colorbar(im, ax=ax, label="potential Φ(s)" if cfg.reading != "literal" else "reward of arriving R(s')")
     (sr, sc), (gr, gc) = world.start, world.goal
     ax.plot(sc + 0.5, sr + 0.5, "o", color=(0.86, 0, 0), markersize=9, markeredgecolor="w")
     ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=13, markeredgecolor="w")
