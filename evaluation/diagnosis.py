@@ -8,6 +8,9 @@ For a world and a learned row's settings (reward configuration, crash mode, step
   (:func:`learned.reach.reach_probability`).
 
 Both are cached per process: a report asks for the same (world, settings) many times.
+:func:`evidence_section` puts them in a report beside each grid-MDP learned row, with the row's
+positive control (the same learner and agent settings with the traditional reward, when the
+experiment has it), how many agents found the goal in training, and a one-line reading.
 """
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ from typing import Any
 from learned.optimum import Optimum, solve
 from learned.reach import Reach, reach_probability
 from learned.rewards import RewardConfig
+from worldgen.errors import TrapbenchError
 from worldgen.planning import Outcome, PlanResult, cells_to_trajectory, trajectory_length
 
 from .harness import recheck, world_context
@@ -61,3 +65,131 @@ def exact_columns(spec: str, reward: RewardConfig, crash: str = "end", step_cap:
     opt = solve(world, reward, crash=crash, step_cap=step_cap)
     return ExactColumns(spec, harness_outcome(spec, opt), opt,
                         reach_probability(world, crash=crash, step_cap=step_cap, start=start))
+
+
+# --------------------------------------------------------------------------------------------
+# the report section
+
+
+#: A control "reaches" when at least this share of its agents reached the goal greedily.
+CONTROL_REACHES = 0.5
+
+
+@dataclass(frozen=True)
+class RowSettings:
+    """What the exact columns of a learned entry need: its reward, crash mode, step cap, start mode,
+    episodes, and the agent settings a positive control must share (everything but the reward)."""
+
+    reward: RewardConfig
+    crash: str
+    step_cap: Any
+    start: str
+    episodes: int
+    agent: tuple[tuple[str, str], ...]
+
+
+def row_settings(entry: Any) -> RowSettings | None:
+    """The settings of a learned ``[[agent]]`` entry, as its backend reads them (``split``: the grid
+    agents' backends); None when it is not a grid-MDP agent or its backend is not installed."""
+    from dataclasses import fields
+
+    from .harness import _backend
+
+    try:
+        split = getattr(_backend(entry.name), "split", None)
+        if split is None:
+            return None
+        agent, reward = split(dict(entry.params))
+    except TrapbenchError:
+        return None
+    if not isinstance(reward, RewardConfig) or not all(hasattr(agent, k) for k in ("crash", "step_cap", "episodes")):
+        return None
+    key = tuple((f.name, repr(getattr(agent, f.name))) for f in fields(agent))
+    return RowSettings(reward, agent.crash, agent.step_cap, getattr(agent, "start", "fixed"), int(agent.episodes),
+                       (("algo", entry.name), *key))
+
+
+def control_of(entry: Any, settings: dict[str, RowSettings | None], entries: list[Any]) -> Any | None:
+    """The positive control of ``entry``: an entry of the same learner and agent settings with the
+    traditional reward (the entry itself when it is one), or None."""
+    mine = settings.get(entry.label)
+    if mine is None:
+        return None
+    for e in [entry, *entries]:
+        s = settings.get(e.label)
+        if s is not None and s.reward.model == "traditional" and s.agent == mine.agent:
+            return e
+    return None
+
+
+def reading_line(optimum: Outcome, found: int | None, n: int, p: float, episodes: int,
+                 control: tuple[int, int] | None, reached: int, trapped: int) -> str:
+    """The one-line reading of a learned row (:func:`evidence_section` gives the rules)."""
+    if optimum is not Outcome.REACHED:
+        return f"trap made by the reward: its exact optimum is {optimum.value}"
+    never = found == 0 if found is not None else p * episodes < 0.05
+    if never:
+        return (f"exploration: the goal was never found in training (ε = 1 finds it once in {1 / p:.2g} episodes)"
+                if p > 0 else "exploration: the goal cannot be found (probability 0)")
+    if control is not None and control[1] and control[0] < CONTROL_REACHES * control[1]:
+        return f"control fails ({control[0]}/{control[1]} reached): the setting does not learn, whatever the reward"
+    tail = "" if control is not None else " (no positive control in this experiment)"
+    if trapped:
+        return f"learning: the optimum reaches and the goal is found, yet {trapped}/{n} trapped{tail}"
+    return f"learns: {reached}/{n} reached{tail}"
+
+
+def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[str], by: Any) -> None:
+    """Append "What the trapped agents are evidence of" for the grid-MDP learned rows of a report."""
+    settings = {e.label: row_settings(e) for e in agents}
+    rows = [e for e in agents if settings[e.label] is not None]
+    if not rows:
+        return
+    L.append("## What the trapped agents are evidence of")
+    L.append("")
+    L.append("A trap rate measures learning only where the row's reward, maximised exactly, reaches the goal, "
+             "where exploration finds the goal, and where the same learner with the traditional reward at the "
+             "same settings (the positive control) reaches. Beside every learned row: the control's reached "
+             "count, the outcome of the exact optimum under the row's reward (value iteration on the grid MDP, "
+             "its greedy path scored like an agent's; docs/optimum.md), the exact probability that the ε = 1 "
+             "random walk finds the goal in one training episode under the row's crash mode, step cap and "
+             "start mode, and how many agents ended at least one training episode at the goal.")
+    L.append("")
+    L.append("| agent | world | reached | trapped | control reached | exact optimum | ε = 1 reach / episode | "
+             "found the goal in training | reading |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+
+    def ok(label: str, w: str) -> list[dict[str, Any]]:
+        return [r for r in by.get((label, w), []) if r["status"] == "ok"]
+
+    for e in rows:
+        s = settings[e.label]
+        ctrl = control_of(e, settings, agents)
+        for w in worlds:
+            rs = ok(e.label, w)
+            if not rs:
+                continue
+            n = len(rs)
+            reached = sum(r["outcome"] == "reached" for r in rs)
+            trapped = sum(r["outcome"] == "trapped" for r in rs)
+            control = None
+            if ctrl is not None:
+                cr = ok(ctrl.label, w)
+                control = (sum(r["outcome"] == "reached" for r in cr), len(cr)) if cr else None
+            cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start)
+            counts = store.success_counts(r["run_key"] for r in rs)
+            found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
+            ctrl_s = "—" if control is None else ("this row" if ctrl is e else f"{control[0]}/{control[1]}")
+            opt = cols.optimum
+            opt_s = f"{cols.outcome.value} ({opt.moves} moves)"
+            found_s = "—" if found is None else f"{found}/{n}"
+            line = reading_line(cols.outcome, found, n, cols.reach.probability, s.episodes, control, reached, trapped)
+            L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {ctrl_s} | {opt_s} | "
+                     f"{cols.reach.probability:.2g} | {found_s} | {line} |")
+    L.append("")
+    L.append(f"Readings, in this order: *trap made by the reward* when the exact optimum does not reach; "
+             f"*exploration* when no agent ever ended a training episode at the goal (without stored curves: when "
+             f"the ε = 1 walk would find it fewer than 0.05 times over the row's episodes); *control fails* when "
+             f"fewer than {100 * CONTROL_REACHES:.0f} % of the control's agents reached; otherwise *learning* "
+             f"(trapped agents although the optimum reaches and the goal was found) or *learns*.")
+    L.append("")

@@ -127,6 +127,9 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
     if agents:
         _training_tables(L, store, agents, worlds, by)
         _efficiency(L, agents, worlds, by)
+        from .diagnosis import evidence_section
+
+        evidence_section(L, store, agents, worlds, by)
         _curve_figures(L, store, agents, worlds, by, fig_dir, out.parent)
     _trajectory_figures(L, store, labels, worlds, by, fig_dir, out.parent)
     _errors(L, rows)

@@ -1,0 +1,95 @@
+"""evaluation.diagnosis: the exact columns (optimum rescored by the harness, reach probability), the
+positive control of a learned row, the one-line reading, and the report section."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import eval_plugin
+from evaluation.diagnosis import control_of, exact_columns, reading_line, row_settings
+from evaluation.experiment import parse_experiment, validate
+from evaluation.report import write_report
+from evaluation.runner import run_experiment
+from evaluation.store import Store
+from learned.rewards import RewardConfig
+from worldgen.planning import Outcome
+
+
+def test_exact_columns_rescored_by_the_harness():
+    lit = exact_columns("fig13", RewardConfig(model="cumulative", reading="literal"))
+    assert lit.outcome is lit.optimum.outcome is Outcome.TRAPPED
+    pot = exact_columns("fig13", RewardConfig(model="cumulative", reading="potential"), "refuse", "HW", "random")
+    assert pot.outcome is Outcome.REACHED and pot.optimum.moves == 32
+    assert pot.reach.step_cap == 400 and pot.reach.probability == pytest.approx(0.154, abs=0.001)
+    d = pot.to_json()
+    assert d["optimum"]["outcome"] == "reached" and d["reach"]["start"] == "random"
+
+
+def test_reading_rules_in_order():
+    R, T = Outcome.REACHED, Outcome.TRAPPED
+    assert reading_line(T, 5, 10, 0.1, 100, (9, 10), 0, 10).startswith("trap made by the reward")
+    assert reading_line(R, 0, 10, 1e-13, 300, (9, 10), 0, 10).startswith("exploration")
+    # without stored curves the probability decides: 1e-13 × 300 episodes is practically never
+    assert reading_line(R, None, 10, 1e-13, 300, None, 0, 10).startswith("exploration")
+    assert reading_line(R, None, 10, 0.02, 300, None, 0, 10).startswith("learning")
+    assert reading_line(R, 10, 10, 0.02, 300, (2, 10), 0, 10).startswith("control fails")
+    assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 3, 7) == \
+        "learning: the optimum reaches and the goal is found, yet 7/10 trapped"
+    assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 10, 0) == "learns: 10/10 reached"
+    assert reading_line(R, 10, 10, 0.02, 300, None, 10, 0).endswith("(no positive control in this experiment)")
+
+
+EXP = """
+name = "diag"
+description = "diagnosis section test"
+worlds = ["evaltest-open"]
+[[agent]]
+algo = "qlearning"
+label = "q traditional"
+agents = 2
+config = { reward = "traditional", episodes = 30, crash = "refuse", step_cap = "HW" }
+[[agent]]
+algo = "qlearning"
+label = "q literal"
+agents = 2
+config = { reward = "cumulative", reading = "literal", episodes = 30, crash = "refuse", step_cap = "HW" }
+[[agent]]
+algo = "qlearning"
+label = "q potential, crash ends"
+agents = 2
+config = { reward = "cumulative", reading = "potential", episodes = 30 }
+[[agent]]
+algo = "evaltest-toy"
+label = "toy"
+agents = 2
+config = { reward = "traditional", episodes = 10 }
+"""
+
+
+def test_control_is_the_same_learner_and_settings_with_the_traditional_reward():
+    exp = validate(parse_experiment(EXP, "diag.toml"))
+    entries = [e for e in exp.entries if e.kind == "agent"]
+    settings = {e.label: row_settings(e) for e in entries}
+    trad, lit, pot, toy = entries
+    assert settings["toy"] is None                       # not a grid-MDP backend: no exact columns
+    assert settings["q literal"].crash == "refuse" and settings["q literal"].step_cap == "HW"
+    assert control_of(lit, settings, entries) is trad
+    assert control_of(trad, settings, entries) is trad   # a traditional row is its own control
+    assert control_of(pot, settings, entries) is None    # crash mode and cap differ
+
+
+def test_report_section(tmp_path: Path):
+    store = Store(tmp_path / "d.db")
+    run_experiment(validate(parse_experiment(EXP, "diag.toml")), store, jobs=1, show_progress=False)
+    text = write_report(store, "diag", tmp_path / "diag.md").read_text()
+    assert "## What the trapped agents are evidence of" in text
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+            for line in text.split("## What the trapped agents are evidence of")[1].splitlines()
+            if line.startswith("| q ")}
+    assert set(rows) == {"q traditional", "q literal", "q potential, crash ends"}
+    lit = rows["q literal"]
+    assert lit[5].startswith("trapped") and lit[8].startswith("trap made by the reward")
+    assert lit[4].endswith("/2") and rows["q traditional"][4] == "this row"
+    assert rows["q potential, crash ends"][4] == "—" and rows["q potential, crash ends"][5].startswith("reached")
+    assert eval_plugin is not None
