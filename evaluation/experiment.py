@@ -28,6 +28,7 @@ File format (every key except ``name`` and at least one entry is optional)::
     paper = "DQN-RS"               # the paper's Table 6 row to show beside ours
     agents = 100                   # agent seeds: seed .. seed+agents-1 (or `seeds = [...]`)
     batch = 25                     # agents trained together (default: all of them in one batch)
+    settings = "competent"         # named learned-agent settings the config overrides (learned.settings)
     config = { reward = "cumulative", rs = "hard", episodes = 300 }
 
 A *cell* is (world, configuration, seeds). A planner cell runs its seeds one after another; a
@@ -64,7 +65,7 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _TOP_KEYS = {"name", "description", "seed", "worlds", "plugins", "chunk", "budget", "planner", "agent"}
 _PLANNER_KEYS = {"name", "label", "params", "seeds", "seed", "budget", "worlds", "optional", "paper"}
 _AGENT_KEYS = {"algo", "label", "paper", "agents", "seeds", "seed", "config", "budget", "worlds", "optional",
-               "batch"}
+               "batch", "settings"}
 _BUDGET_KEYS = {"time_s", "steps"}
 MAX_SEEDS = 100_000
 
@@ -279,6 +280,10 @@ def parse_experiment(text: str, source: str = "<experiment>") -> Experiment:
             for k, v in params.items():
                 if not isinstance(v, (str, int, float, bool)):
                     raise bad(f"{where}: {params_key}.{k} must be a string, number or boolean, got {type(v).__name__}", k)
+            if kind == "agent" and "settings" in t:
+                if not isinstance(t["settings"], str) or "settings" in params:
+                    raise bad(f"{where}: `settings` must be a name (paper, competent), given once", "settings")
+                params = {"settings": t["settings"], **params}
             seed0 = _int(t.get("seed", base_seed), f"{where}: seed", bad, min_value=0)
             count_key = "seeds" if kind == "planner" or "agents" not in t else "agents"
             if kind == "agent" and "agents" in t and "seeds" in t:

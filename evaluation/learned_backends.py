@@ -71,8 +71,14 @@ class GridAgentBackend:
         raise NotImplementedError
 
     def split(self, config: dict[str, Any]) -> tuple[Any, Any]:
-        """(agent config, RewardConfig) of an entry's config table; unknown keys are an error."""
+        """(agent config, RewardConfig) of an entry's config table; unknown keys are an error.
+
+        ``settings = NAME`` puts the table over a named setting (:mod:`learned.settings`)."""
+        from learned.settings import apply_settings
+
         cfg = dict(config)
+        if "settings" in cfg:
+            cfg = apply_settings(str(cfg.pop("settings")), cfg, self._agent_keys)
         if "reward" in cfg:
             if "model" in cfg:
                 raise ParameterError("give the reward model as `reward` or `model`, not both")

@@ -1,5 +1,19 @@
 """Named learned-agent settings (``paper``, ``competent``) and the settings added after runs were stored.
 
+A named setting is a table of config keys used as defaults under an entry's own keys
+(:func:`apply_settings`; ``settings = "competent"`` in an ``[[agent]]`` config, ``trapbench train
+--settings competent``). ``paper`` is the paper's Table 4 as read in DESIGN.md: the config
+classes' defaults (crash ends the episode, step cap 2 (H + W), 300 episodes, ε 0.9 down 0.01
+per episode to 0.1, the 4-in/1-out head, one update per step, the final weights, convergence on
+training success). ``competent`` is what measured best for the same algorithms (docs/dqn.md,
+"The competent setting"): crashes refused and a step cap of H·W (a uniform random walker then
+reaches the goal of fig13 / env1 with probability 1.4e-2 / 2.1e-2 per episode, against 1.1e-13 /
+7.9e-10 when a crash ends it), 600 episodes with ε down 0.002 per episode, the 2-in/8-out head,
+an update every 4 steps, greedy evaluation every 10 episodes with the best snapshot kept and
+convergence measured on it; under the cumulative model the potential reading with the goal's
+own potential (``goal_phi = map``). Measured with it before: 10 DDQN agents reached 10/10 on fig13
+and env1 with the cumulative reward, the traditional control 0/10 and 3/10.
+
 ``ADDED_SETTINGS`` maps every config field (of :class:`learned.rewards.RewardConfig`,
 :class:`learned.dqn.DQNConfig` or :class:`learned.tabular.QLearningConfig`) added after results
 were first stored to the value that reproduces the old behaviour. A run key leaves such a field
@@ -23,3 +37,39 @@ ADDED_SETTINGS: dict[str, Any] = {
 def without_added(config: dict[str, Any]) -> dict[str, Any]:
     """``config`` without the added settings that hold their old value (for run keys)."""
     return {k: v for k, v in config.items() if not (k in ADDED_SETTINGS and v == ADDED_SETTINGS[k])}
+
+
+#: The named settings: config keys -> values (see the module docstring).
+NAMED_SETTINGS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "competent": {
+        "crash": "refuse", "step_cap": "HW", "episodes": 600, "eps_step": 0.002, "head": "action-out",
+        "update_every": 4, "eval_every": 10, "keep": "best", "converge_on": "greedy",
+        "reading": "potential", "goal_phi": "map",
+    },
+}
+#: Keys of a named setting that belong to the cumulative model's reading (left out for traditional).
+READING_KEYS = ("reading", "goal_phi")
+
+
+def apply_settings(name: str, config: dict[str, Any], agent_keys: set[str]) -> dict[str, Any]:
+    """``config`` over the named setting ``name``: the setting's agent keys the agent has
+    (``agent_keys``) and, under the cumulative model, its reading keys, unless ``config`` sets them.
+
+    ``goal_phi`` is not applied when the resulting reading is ``literal`` (it has no potential)."""
+    from worldgen.errors import ParameterError
+
+    if name not in NAMED_SETTINGS:
+        raise ParameterError(f"unknown settings {name!r}; known: {', '.join(NAMED_SETTINGS)}")
+    model = config.get("model", config.get("reward", "cumulative"))
+    out: dict[str, Any] = {}
+    for k, v in NAMED_SETTINGS[name].items():
+        if k in READING_KEYS:
+            if model == "cumulative":
+                out[k] = v
+        elif k in agent_keys:
+            out[k] = v
+    out.update(config)
+    if out.get("reading", "literal") == "literal" and "goal_phi" not in config:
+        out.pop("goal_phi", None)
+    return out

@@ -27,6 +27,18 @@ def test_train_json_and_run_dir(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["seeds"] == s["seeds"]
 
 
+def test_train_competent_settings_writes_the_greedy_curve(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["train", "fig13", "--agent", "qlearning", "--settings", "competent", "--agents", "2",
+                 "--episodes", "6", "--eval-every", "3", "--start", "random", "-o", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["config"]["step_cap"] == 400 and s["config"]["crash"] == "refuse" and s["keep"] == "best"
+    assert s["reward"]["reading"] == "potential" and s["reward"]["goal_phi"] == "map"
+    curves = np.load(out / "curves.npz")
+    assert curves["greedy"].shape == (2, 6) and np.isnan(curves["greedy"][:, [0, 1, 3, 4]]).all()
+
+
 def test_train_human_summary(capsys):
     assert main(["train", "fig13", "--agents", "2", "--episodes", "2", "--step-cap", "10", "--head", "action-out"]) == 0
     text = capsys.readouterr().out
@@ -42,6 +54,13 @@ def test_train_human_summary(capsys):
     ["train", "fig13", "--agent", "a3c"],
     ["train", "fig13", "--rs-reading", "entry"],            # the entry reading needs --rs hard/soft
     ["train", "fig13", "--rs", "hard", "--rs-reading", "exit"],
+    ["train", "fig13", "--step-cap", "long"],
+    ["train", "fig13", "--keep", "best"],                     # needs --eval-every
+    ["train", "fig13", "--agent", "qlearning", "--update-every", "4"],
+    ["train", "fig13", "--reading", "literal", "--goal-phi", "map"],
+    ["train", "fig13", "--reward", "traditional", "--reading", "potential"],
+    ["train", "fig13", "--settings", "fast"],
+    ["train", "fig13", "--start", "anywhere"],
 ])
 def test_bad_input_exits_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -32,3 +32,60 @@ def test_stored_run_keys_unchanged(algo, params, batch, key):
 def test_new_values_change_the_key():
     algo, params, batch, key = OLD_KEYS[2]
     assert _key(algo, {**params, "goal_phi": "map"}, batch) != key
+
+
+def test_competent_settings_resolve_for_every_backend():
+    from evaluation.learned_backends import DQNBackend, QLearningBackend
+
+    agent, rew = DQNBackend("ddqn").split({"settings": "competent"})
+    assert (agent.crash, agent.step_cap, agent.episodes, agent.eps_step, agent.head, agent.update_every,
+            agent.eval_every, agent.keep, agent.converge_on) == ("refuse", "HW", 600, 0.002, "action-out", 4, 10,
+                                                                  "best", "greedy")
+    assert (rew.model, rew.reading, rew.goal_phi) == ("cumulative", "potential", "map")
+    agent, rew = DQNBackend("dqn").split({"settings": "competent", "reward": "traditional"})
+    assert (rew.model, rew.reading, rew.goal_phi) == ("traditional", "literal", "zero")   # the positive control
+    assert agent.crash == "refuse"
+    agent, rew = QLearningBackend("qlearning").split({"settings": "competent", "episodes": 100})
+    assert agent.episodes == 100 and agent.step_cap == "HW" and not hasattr(agent, "head")
+    agent, rew = DQNBackend("dqn").split({"settings": "competent", "reading": "literal"})
+    assert rew.reading == "literal" and rew.goal_phi == "zero"
+    paper_agent, paper_rew = DQNBackend("dqn").split({"settings": "paper"})
+    default_agent, default_rew = DQNBackend("dqn").split({})
+    assert paper_agent == default_agent and paper_rew == default_rew
+
+
+def test_unknown_settings_name_is_a_parameter_error():
+    from evaluation.learned_backends import DQNBackend
+    from worldgen.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="competent"):
+        DQNBackend("dqn").split({"settings": "fast"})
+
+
+def test_settings_key_in_toml():
+    from evaluation.experiment import parse_experiment
+    from worldgen.errors import FileFormatError
+
+    text = ('name = "x"\nworlds = ["fig13"]\n[[agent]]\nalgo = "ddqn"\nsettings = "competent"\n'
+            'config = { episodes = 50 }\n')
+    e = parse_experiment(text).entries[0]
+    assert e.params == {"settings": "competent", "episodes": 50}
+    with pytest.raises(FileFormatError):
+        parse_experiment(text.replace("episodes = 50", 'settings = "paper"'))
+
+
+def test_cli_options_over_settings():
+    import argparse
+
+    from evaluation.cli import train
+
+    p = argparse.ArgumentParser()
+    train.register(p.add_subparsers())
+    args = p.parse_args(["train", "fig13", "--agent", "ddqn", "--settings", "competent", "--episodes", "50",
+                         "--step-cap", "90", "--gamma", "0.9", "--eps-end", "0.05"])
+    agent, rew = train._configs(args)
+    assert (agent.episodes, agent.step_cap, agent.gamma, rew.gamma, agent.eps_min, agent.keep) == \
+        (50, 90, 0.9, 0.9, 0.05, "best")
+    args = p.parse_args(["train", "fig13", "--reading", "increment"])
+    agent, rew = train._configs(args)
+    assert rew.goal_phi == "map" and agent.eval_every == 0

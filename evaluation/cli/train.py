@@ -1,11 +1,15 @@
 """``trapbench train WORLD``: train M independent grid agents (DQN, Double DQN, SB3 DQN, or tabular
 Q-learning, the control without function approximation: :mod:`learned.tabular`).
 
+``--settings paper|competent`` picks a named set of learned-agent settings (:mod:`learned.settings`);
+every other option overrides it.
+
 Shows a progress bar (finished episodes, agent-steps/s, current success rate) on stderr, then a
 summary of the agents' greedy rollouts: reached / trapped / crashed with Wilson 95 % intervals,
 and the median episodes to converge. ``--json`` prints the summary as one JSON object on stdout.
 ``-o DIR`` writes ``agents.pt`` (weights + config, :mod:`learned.agent_io`), ``curves.npz``
-(per agent and episode: return, success, crashed, steps, ε) and ``summary.json``; for
+(per agent and episode: return, success, crashed, steps, ε, and the greedy evaluations with
+``--eval-every``) and ``summary.json``; for
 ``--agent qlearning`` ``qtables.npz`` (the Q tables, agents × states × 8, and the seeds) instead
 of ``agents.pt``.
 """
@@ -26,7 +30,7 @@ from .console import console, err_console, print_json
 AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning")
 #: Options that set a network trainer's hyper-parameters (not the tabular agent's).
 NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "--lr"),
-                   ("target_update", "--target-update"))
+                   ("target_update", "--target-update"), ("update_every", "--update-every"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,28 +38,59 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
-    p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative")
-    p.add_argument("--reading", choices=("literal", "potential"), default="literal",
-                   help="how the cumulative map becomes a step reward (default literal)")
-    p.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
+    p.add_argument("--settings", choices=("paper", "competent"), default="paper",
+                   help="named learned-agent settings the other options override (learned.settings; default paper: "
+                        "Table 4 as read in DESIGN.md; competent: crash refused, cap HW, 600 episodes, ε step 0.002, "
+                        "action-out head, update every 4 steps, greedy evaluation every 10 episodes, best snapshot "
+                        "kept, potential reading with goal-phi map)")
+    p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative",
+                   help="reward model (default cumulative)")
+    p.add_argument("--reading", choices=("literal", "potential", "increment"), default=None,
+                   help="how the cumulative map becomes a step reward (default: literal; competent: potential)")
+    p.add_argument("--goal-phi", choices=("zero", "map"), default=None,
+                   help="the goal's potential under the potential/increment reading: zero (textbook) or map (its own "
+                        "map value; = traditional with R_reach + γΦ(goal)) (default: zero for potential, map for "
+                        "increment; competent: map)")
+    p.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision (default none)")
     p.add_argument("--rs-reading", choices=("markov", "entry"), default="markov",
                    help="which connectivity C(i, j, k) RS uses: markov (per cell, default) or entry (j = the border "
                         "the agent entered its region through; j joins the observation); needs --rs hard or soft")
-    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant (default: RewardConfig)")
-    p.add_argument("--l", type=int, dest="l", default=None, help="half side of the l-square")
-    p.add_argument("--omega", type=float, default=None)
-    p.add_argument("--rho", type=float, default=None)
-    p.add_argument("--region", type=int, default=None, help="RS region side N")
-    p.add_argument("--parts", type=int, default=None, help="RS parts per side λ")
+    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant (default 0.5)")
+    p.add_argument("--l", type=int, dest="l", default=None, help="half side of the l-square (default 1)")
+    p.add_argument("--omega", type=float, default=None, help="soft RS ω (default 0.5)")
+    p.add_argument("--rho", type=float, default=None, help="soft RS ρ (default 0.5)")
+    p.add_argument("--region", type=int, default=None, help="RS region side N (default 6)")
+    p.add_argument("--parts", type=int, default=None, help="RS parts per side λ (default 2)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="discount γ of the agent and of the potential shaping, one value for both (default 0.95)")
     p.add_argument("--agents", type=int, default=100, help="number of independent agents (default 100)")
-    p.add_argument("--episodes", type=int, default=None, help="training episodes per agent (default 300)")
-    p.add_argument("--seed", type=int, default=0, help="master seed; agent seeds derive from it")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes per agent (default 300; competent 600)")
+    p.add_argument("--seed", type=int, default=0, help="master seed; agent seeds derive from it (default 0)")
     p.add_argument("--head", choices=("action-in", "action-out"), default=None,
                    help="Q head: the paper's 4-in/1-out Q(x,y,dx,dy) (default for dqn/ddqn) or 2-in/8-out "
-                        "(the only one for sb3-dqn)")
-    p.add_argument("--crash", choices=("end", "refuse"), default="end",
-                   help="a crash ends the episode (default) or the move is refused and R_crash paid")
-    p.add_argument("--step-cap", type=int, default=None, help="steps per episode (default 2 (H + W))")
+                        "(competent; the only one for sb3-dqn)")
+    p.add_argument("--crash", choices=("end", "refuse"), default=None,
+                   help="a crash ends the episode (default) or the move is refused and R_crash paid (competent)")
+    p.add_argument("--step-cap", type=_step_cap, default=None,
+                   help="steps per episode: a number or HW (= H·W) (default 2 (H + W); competent HW)")
+    p.add_argument("--start", choices=("fixed", "random"), default=None,
+                   help="training episodes start at the world's start (default) or on a random free cell drawn "
+                        "from each agent's seed (exploring starts); evaluation always starts at the world's start")
+    p.add_argument("--eps-start", type=float, default=None, help="ε of the first episode (default 0.9)")
+    p.add_argument("--eps-end", type=float, default=None, dest="eps_min", help="smallest ε (default 0.1)")
+    p.add_argument("--eps-step", type=float, default=None,
+                   help="decrease of ε per finished episode (default 0.01; competent 0.002)")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="episodes between greedy evaluations from the start during training; 0 = none "
+                        "(default 0; competent 10)")
+    p.add_argument("--converge-on", choices=("training", "greedy"), default=None,
+                   help="episodes to converge measured on ε-greedy training success (default) or on the greedy "
+                        "evaluations (competent; needs --eval-every)")
+    p.add_argument("--keep", choices=("final", "best"), default=None,
+                   help="weights kept: the final ones (default) or the best greedy snapshot, SB3 EvalCallback's rule "
+                        "(competent; needs --eval-every)")
+    p.add_argument("--update-every", type=int, default=None,
+                   help="dqn/ddqn/sb3-dqn: environment steps between gradient updates (default 1; competent 4)")
     p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
     p.add_argument("--target-update", type=int, default=None, help="gradient updates between target copies (default 250)")
@@ -68,52 +103,45 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
-def _reward_config(args: argparse.Namespace) -> Any:
-    from learned.rewards import RewardConfig
+def _step_cap(text: str) -> int | str:
+    """``--step-cap``: a positive integer or ``HW``."""
+    if text.upper() == "HW":
+        return "HW"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of steps or HW, got {text!r}") from None
+
+
+#: Options given as ``config`` keys of an [[agent]] table (option dest -> key), when set.
+CONFIG_OPTIONS = ("reading", "goal_phi", "rs", "rs_reading", "C", "l", "omega", "rho", "region", "parts", "gamma",
+                  "episodes", "head", "crash", "step_cap", "start", "eps_start", "eps_min", "eps_step", "eval_every",
+                  "converge_on", "keep", "update_every", "batch_size", "lr", "target_update", "alpha")
+
+
+def _configs(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(agent config, RewardConfig) the options ask for: an [[agent]] config table over the named
+    settings, split as the harness splits it (:class:`evaluation.learned_backends.GridAgentBackend`)."""
+    from evaluation.learned_backends import DQNBackend, QLearningBackend
 
     if args.rs_reading != "markov" and args.rs == "none":
         raise ParameterError(f"--rs-reading {args.rs_reading} chooses how region segmentation is read; "
                              "it needs --rs hard or --rs soft")
-    kw: dict[str, Any] = {"model": args.reward, "reading": args.reading, "rs": args.rs, "rs_reading": args.rs_reading}
-    for name in ("C", "l", "omega", "rho", "region", "parts"):
-        v = getattr(args, name)
-        if v is not None:
-            kw[name] = v
-    return RewardConfig(**kw)
-
-
-def _agent_config(args: argparse.Namespace) -> Any:
-    """The DQNConfig, or for ``--agent qlearning`` the QLearningConfig, the options ask for."""
     if args.agent == "qlearning":
-        from learned.tabular import QLearningConfig
-
         given = [flag for name, flag in NETWORK_OPTIONS if getattr(args, name) is not None]
         if given:
             raise ParameterError(f"{', '.join(given)}: network options; --agent qlearning has no network")
-        kw: dict[str, Any] = {"crash": args.crash}
-        for name in ("episodes", "step_cap", "alpha"):
-            if getattr(args, name) is not None:
-                kw[name] = getattr(args, name)
-        return QLearningConfig(**kw)
-    if args.alpha is not None:
+    elif args.alpha is not None:
         raise ParameterError("--alpha is the tabular learning rate; it needs --agent qlearning")
-    return _dqn_config(args)
-
-
-def _dqn_config(args: argparse.Namespace) -> Any:
-    from learned.dqn import DQNConfig
-
-    algo = "ddqn" if args.agent == "ddqn" else "dqn"
-    head = args.head or ("action-out" if args.agent == "sb3-dqn" else "action-in")
-    if args.agent == "sb3-dqn" and head != "action-out":
+    if args.agent == "sb3-dqn" and args.head not in (None, "action-out"):
         raise ParameterError("--agent sb3-dqn supports only --head action-out (SB3's Q network outputs one value per action)")
-    kw: dict[str, Any] = {"algo": algo, "head": head, "crash": args.crash}
-    for name, key in (("episodes", "episodes"), ("step_cap", "step_cap"), ("batch_size", "batch_size"),
-                      ("lr", "lr"), ("target_update", "target_update")):
-        v = getattr(args, name)
-        if v is not None:
-            kw[key] = v
-    return DQNConfig(**kw)
+    config: dict[str, Any] = {"reward": args.reward, "settings": args.settings}
+    config.update({k: getattr(args, k) for k in CONFIG_OPTIONS if getattr(args, k) is not None})
+    if args.agent == "sb3-dqn":
+        config["head"] = "action-out"
+    backend = (QLearningBackend("qlearning") if args.agent == "qlearning"
+               else DQNBackend("ddqn" if args.agent == "ddqn" else "dqn"))
+    return backend.split(config)
 
 
 def summarize(result: Any, agent: str) -> dict[str, Any]:
@@ -133,6 +161,8 @@ def summarize(result: Any, agent: str) -> dict[str, Any]:
         out[f"{k}_rate"] = ci.value
         out[f"{k}_ci95"] = [ci.lo, ci.hi]
     out["converged"] = int(done.size)
+    out["converge_on"] = result.config.converge_on
+    out["keep"] = result.config.keep
     out["median_episodes_to_converge"] = float(np.median(done)) if done.size else None
     out["episodes"] = int(result.config.episodes)
     out["agent_steps"] = int(result.agent_steps)
@@ -158,7 +188,7 @@ def _print_summary(s: dict[str, Any]) -> None:
         t.add_row(k, str(s[k]), f"{100 * s[f'{k}_rate']:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]")
     console.print(t)
     med = s["median_episodes_to_converge"]
-    console.print(f"converged: {s['converged']}/{s['agents']} agents, median episodes to converge: "
+    console.print(f"converged ({s['converge_on']}): {s['converged']}/{s['agents']} agents, median episodes to converge: "
                   f"{'—' if med is None else f'{med:g}'}")
     sps = s["agent_steps_per_s"]
     console.print(f"{s['agent_steps']} agent steps in {s['wall_s']:.1f} s"
@@ -176,7 +206,8 @@ def _save(out: Path, result: Any, summary: dict[str, Any]) -> None:
     np.savez_compressed(out / "curves.npz", returns=result.returns, success=result.success, crashed=result.crashed,
                         steps=result.steps, epsilon=result.epsilon,
                         episodes_to_converge=result.episodes_to_converge,
-                        outcome=np.array([o.value for o in result.rollout.outcomes]))
+                        outcome=np.array([o.value for o in result.rollout.outcomes]),
+                        **({} if result.greedy is None else {"greedy": result.greedy, "kept_episode": result.kept_episode}))
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
 
 
@@ -192,8 +223,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output is not None and args.output.exists() and not args.output.is_dir():
         raise ParameterError(f"output {args.output} exists and is not a directory")
     world = load_world(args.world)
-    rcfg = _reward_config(args)
-    cfg = _agent_config(args)
+    cfg, rcfg = _configs(args)
     from learned.dqn import agent_seeds
     from learned.gridenv import make_grid_reward
 
