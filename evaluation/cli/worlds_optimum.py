@@ -12,31 +12,13 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
-from typing import Any
-
-from learned.gridenv import check_step_cap
 from learned.rewards import RewardConfig
-from worldgen.errors import ParameterError
 from worldgen.registry import resolve
 
 from ..diagnosis import exact_columns
 from .console import console, print_json
+from .train import _step_cap
 from .worlds_analysis import add_reward_options, reward_config_from_args
-
-
-def step_cap_arg(text: str) -> int | str:
-    """``--step-cap`` value: a positive integer or ``HW`` (H·W)."""
-    value: Any = "HW" if text.strip().upper() == "HW" else None
-    if value is None:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive integer or HW, got {text!r}") from None
-    try:
-        check_step_cap(value)
-    except ParameterError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return value
 
 
 def register(wsub: argparse._SubParsersAction) -> None:
@@ -50,7 +32,7 @@ def register(wsub: argparse._SubParsersAction) -> None:
     p.add_argument("--gamma", type=float, default=d.gamma, help=f"discount of agent and shaping (default {d.gamma})")
     p.add_argument("--crash", choices=("end", "refuse"), default="end",
                    help="a crash ends the episode (default) or the move is refused and R_crash paid")
-    p.add_argument("--step-cap", type=step_cap_arg, default=None, metavar="N|HW",
+    p.add_argument("--step-cap", type=_step_cap, default=None, metavar="N|HW",
                    help="steps per episode: caps the rollout and the random walk (default 2 (H + W))")
     p.add_argument("--start", choices=("fixed", "random"), default="fixed",
                    help="training starts of the random walk: the world's start, or exploring starts")
