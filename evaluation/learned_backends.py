@@ -71,8 +71,14 @@ class GridAgentBackend:
         raise NotImplementedError
 
     def split(self, config: dict[str, Any]) -> tuple[Any, Any]:
-        """(agent config, RewardConfig) of an entry's config table; unknown keys are an error."""
+        """(agent config, RewardConfig) of an entry's config table; unknown keys are an error.
+
+        ``settings = NAME`` puts the table over a named setting (:mod:`learned.settings`)."""
+        from learned.settings import apply_settings
+
         cfg = dict(config)
+        if "settings" in cfg:
+            cfg = apply_settings(str(cfg.pop("settings")), cfg, self._agent_keys)
         if "reward" in cfg:
             if "model" in cfg:
                 raise ParameterError("give the reward model as `reward` or `model`, not both")
@@ -97,12 +103,17 @@ class GridAgentBackend:
     def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
         """Every setting a run of this config uses, defaults included, plus the trainer revision.
 
-        It goes into the run key, so a changed default or trainer never reuses stale stored runs.
+        It goes into the run key, so a changed default or trainer never reuses stale stored runs;
+        settings added later are left out while at their old value (:data:`learned.settings.ADDED_SETTINGS`),
+        so the keys of runs stored before they existed stay valid.
         """
         from dataclasses import asdict
 
+        from learned.settings import without_added
+
         agent, rew = self.split(config)
-        return {self.revision_key: self.revision(), self.config_key: asdict(agent), "reward": rew.key_dict()}
+        return {self.revision_key: self.revision(), self.config_key: without_added(asdict(agent)),
+                "reward": without_added(asdict(rew))}
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
         from learned.gridenv import grid_dynamics
@@ -122,15 +133,18 @@ class GridAgentBackend:
             outcome = Outcome(res.rollout.outcomes[k])
             reason = {"trapped": "greedy policy revisits a state or hits the step cap",
                       "crashed": "greedy policy moves into an obstacle or off the map"}.get(outcome.value, "")
+            params = {**config, "converge_on": agent.converge_on, "keep": agent.keep}
             pr = PlanResult(f"{self.algo}", outcome, traj, trajectory_length(traj), infer_s, cells,
-                            {"reason": reason} if reason else {}, dict(config))
+                            {"reason": reason} if reason else {}, params)
             conv = int(res.episodes_to_converge[k])
+            curve = {"return": res.returns[k], "success": res.success[k], "steps": res.steps[k],
+                     "epsilon": res.epsilon[k] if np.ndim(res.epsilon) == 2 else res.epsilon}
+            if res.greedy is not None:
+                curve["greedy"] = res.greedy[k]
             out.append(AgentRun(
                 seed=int(s), result=pr, train_episodes=int(res.config.episodes),
                 env_steps=int(np.nansum(res.steps[k])), train_wall_s=float(res.wall_s) / m,
-                episodes_to_converge=None if conv < 0 else conv,
-                curve={"return": res.returns[k], "success": res.success[k], "steps": res.steps[k],
-                       "epsilon": res.epsilon[k] if np.ndim(res.epsilon) == 2 else res.epsilon},
+                episodes_to_converge=None if conv < 0 else conv, curve=curve,
                 stats={"agent_steps_per_s_batch": res.agent_steps_per_s}))
         return out
 

@@ -1,11 +1,14 @@
 """The RS ``rs_nodes`` setting: passed to the multiplier, and absent from run keys at its default."""
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 import pytest
 
 from evaluation.experiment import parse_experiment, run_key
 from learned.rewards import RewardConfig, build_grid_reward
+from learned.settings import without_added
 from worldgen.errors import ParameterError
 from worldgen.segmentation import SegmentationParams, segment
 from worldgen.world import World
@@ -53,5 +56,5 @@ def test_rs_nodes_validation() -> None:
         RewardConfig(rs_nodes="components")
     with pytest.raises(ParameterError):
         RewardConfig(rs="soft", rs_reading="entry", rs_nodes="components")
-    assert "rs_nodes" not in RewardConfig().key_dict()
-    assert RewardConfig(rs="hard", rs_nodes="components").key_dict()["rs_nodes"] == "components"
+    assert "rs_nodes" not in without_added(asdict(RewardConfig()))
+    assert without_added(asdict(RewardConfig(rs="hard", rs_nodes="components")))["rs_nodes"] == "components"
