@@ -89,3 +89,19 @@ def test_cli_options_over_settings():
     args = p.parse_args(["train", "fig13", "--reading", "increment"])
     agent, rew = train._configs(args)
     assert rew.goal_phi == "map" and agent.eval_every == 0
+
+
+def test_backend_runs_carry_the_greedy_curve_and_the_rules():
+    import numpy as np
+
+    from evaluation.learned_backends import QLearningBackend
+    from worldgen.world import World
+
+    w = World(np.zeros((5, 5), bool), (0, 0), (4, 4), name="open5")
+    runs = QLearningBackend("qlearning").train(w, {"settings": "competent", "episodes": 20}, (0, 1), Budget())
+    for r in runs:
+        g = r.curve["greedy"]
+        assert g.shape == (20,) and np.isnan(g[[0, 5, 18]]).all() and set(g[[9, 19]]) <= {0.0, 1.0}
+        assert r.result.params["keep"] == "best" and r.result.params["converge_on"] == "greedy"
+    plain = QLearningBackend("qlearning").train(w, {"episodes": 3}, (0,), Budget())[0]
+    assert "greedy" not in plain.curve and plain.result.params["keep"] == "final"
