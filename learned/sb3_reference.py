@@ -7,7 +7,9 @@ mini-batch, one gradient step every ``update_every`` environment steps, hard tar
 subclass; SB3's own schedule is per step). The env takes the same step cap, crash handling and
 exploring starts (``start = random``: agent seed s starts episode n where trapbench's agent of
 seed s does) as trapbench's trainers, and a potential-reading reward must share the agent's γ.
-Greedy evaluation during training (``eval_every``) is trapbench's only; SB3 has its EvalCallback. Differences SB3 does not let us remove: its TD loss is the Huber
+Greedy evaluation during training (``eval_every``, ``keep``, ``converge_on``) follows
+:mod:`learned.lockstep` with one difference SB3's loop imposes: the rollout after an episode
+comes before that step's gradient update (SB3 calls back between collecting and training). Differences SB3 does not let us remove: its TD loss is the Huber
 (smooth L1) loss rather than the squared error of eq. (4), the first ``learning_starts`` actions
 are uniformly random, and its exploration draws come from the global numpy RNG seeded by the
 agent's seed. Each agent is one SB3 model; :func:`train_sb3_agents` runs them in parallel
@@ -32,11 +34,11 @@ from worldgen.errors import ParameterError
 from worldgen.world import World
 
 from .dqn.config import DQNConfig
-from .metrics import episodes_to_converge
+from .metrics import episodes_to_converge, greedy_episodes_to_converge
 from .dqn.nets import Params
 from .dqn.trainer import evaluate_greedy
 from .gridenv import GridNavEnv, grid_dynamics, reward_config_dict
-from .lockstep import TrainResult, check_gamma
+from .lockstep import GreedyEvaluation, TrainResult, check_gamma
 
 
 @dataclass
@@ -51,6 +53,8 @@ class Sb3AgentRun:
     epsilon: np.ndarray
     agent_steps: int
     wall_s: float
+    greedy: np.ndarray | None = None     # greedy-evaluation curve (NaN: not evaluated)
+    kept_episode: int = 0                # episode of the kept weights
 
 
 def _qnet_params(model: Any) -> Params:
@@ -74,13 +78,13 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
         raise ParameterError("the SB3 reference implements DQN only (its DQN has no Double-DQN option)")
     if cfg.head != "action-out":
         raise ParameterError("the SB3 reference supports only the 2-in/8-out Q head (action-out)")
-    if cfg.eval_every:
-        raise ParameterError("the SB3 reference has no greedy evaluation during training (eval_every = 0)")
     if threads:
         torch.set_num_threads(int(threads))
     env = GridNavEnv(world, reward_config=reward_config, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash,
                      start=cfg.start, start_seed=int(seed))
     check_gamma(getattr(env.reward, "cfg", None), cfg.gamma)
+    evaluation = GreedyEvaluation(1, cfg.episodes, cfg.eval_every)
+    kept: dict[str, Any] = {}
     E = cfg.episodes
     rec = {k: np.zeros(E, dtype=t) for k, t in
            (("returns", np.float64), ("success", bool), ("crashed", bool), ("steps", np.int64), ("epsilon", np.float64))}
@@ -114,6 +118,11 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
                 rec["epsilon"][j] = model.exploration_rate
                 model.episodes_done += 1
                 self.ret, self.crash = 0.0, False
+                if evaluation.due(np.array([True]), np.array([model.episodes_done]))[0]:
+                    weights = _qnet_params(model)
+                    roll = evaluate_greedy([p[None] for p in weights], "action-out", cfg.step_cap, env.dynamics)
+                    if evaluation.record(np.array([0]), np.array([model.episodes_done]), roll)[0]:
+                        kept["params"] = weights
                 if model.episodes_done >= E:
                     return False
             return True
@@ -130,8 +139,11 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
     t0 = time.perf_counter()
     model.learn(total_timesteps=E * cfg.step_cap + 1, callback=recorder)
     wall = time.perf_counter() - t0
-    return Sb3AgentRun(_qnet_params(model), rec["returns"], rec["success"], rec["crashed"], rec["steps"],
-                       rec["epsilon"], recorder.agent_steps, wall)
+    params, kept_ep = _qnet_params(model), E
+    if cfg.keep == "best" and "params" in kept:
+        params, kept_ep = kept["params"], int(evaluation.best_episode[0])
+    return Sb3AgentRun(params, rec["returns"], rec["success"], rec["crashed"], rec["steps"], rec["epsilon"],
+                       recorder.agent_steps, wall, evaluation.curve[0] if cfg.eval_every else None, kept_ep)
 
 
 def _worker(args: tuple) -> Sb3AgentRun:
@@ -160,10 +172,16 @@ def train_sb3_agents(world: World, config: DQNConfig, seeds: Sequence[int], rewa
     params = [torch.stack([r.params[i] for r in runs]) for i in range(len(runs[0].params))]
     success = np.stack([r.success for r in runs])
     dynamics = grid_dynamics(world, reward, reward_config)
+    greedy = None if not cfg.eval_every else np.stack([r.greedy for r in runs])
+    if cfg.converge_on == "greedy":
+        conv = greedy_episodes_to_converge(greedy)
+    else:
+        conv = episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold)
     return TrainResult(
         world, cfg, [int(s) for s in seeds], params, np.stack([r.returns for r in runs]), success,
         np.stack([r.crashed for r in runs]), np.stack([r.steps for r in runs]), np.stack([r.epsilon for r in runs]),
-        np.zeros((0, len(runs)), np.float32), episodes_to_converge(success, cfg.converge_window, cfg.converge_threshold),
+        np.zeros((0, len(runs)), np.float32), conv,
         evaluate_greedy(params, cfg.head, cfg.step_cap, dynamics), sum(r.agent_steps for r in runs), 0, wall,
         reward_config_dict(reward_config, reward), extra={"implementation": "stable-baselines3", "jobs": jobs,
-                                         "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]})
+                                         "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]},
+        greedy=greedy, kept_episode=None if greedy is None else np.array([r.kept_episode for r in runs]))

@@ -162,3 +162,17 @@ def test_trainers_refuse_two_gammas_for_the_potential_reading():
         train_agents(w, DQNConfig(episodes=1), [0], reward_config=rc)
     train_qlearning(w, QLearningConfig(episodes=1, gamma=0.9), [0], reward_config=rc)
     train_qlearning(w, QLearningConfig(episodes=1), [0], reward_config=RewardConfig(reading="increment", gamma=0.9))
+
+
+def test_sb3_reference_takes_the_exploration_and_evaluation_options():
+    from learned.sb3_reference import train_sb3_agents
+
+    w = open_world(5)
+    cfg = DQNConfig(head="action-out", episodes=6, step_cap="HW", crash="refuse", start="random", update_every=2,
+                    eval_every=3, keep="best", converge_on="greedy", hidden=(16,), batch_size=4)
+    res = train_sb3_agents(w, cfg, [0], reward_config=RewardConfig(model="traditional"), jobs=1)
+    assert res.config.step_cap == 25 and res.greedy.shape == (1, 6)
+    assert np.isnan(res.greedy[0, [0, 1, 3, 4]]).all() and set(res.greedy[0, [2, 5]]) <= {0.0, 1.0}
+    assert res.kept_episode[0] in (3, 6)
+    with pytest.raises(ParameterError, match="γ"):
+        train_sb3_agents(w, cfg, [0], reward_config=RewardConfig(reading="potential", gamma=0.9), jobs=1)
