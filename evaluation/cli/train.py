@@ -71,13 +71,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(competent; the only one for sb3-dqn)")
     p.add_argument("--crash", choices=("end", "refuse"), default=None,
                    help="a crash ends the episode (default) or the move is refused and R_crash paid (competent)")
-    p.add_argument("--step-cap", type=_step_cap, default=None,
+    p.add_argument("--step-cap", type=_step_cap, default=None, metavar="N|HW",
                    help="steps per episode: a number or HW (= H·W) (default 2 (H + W); competent HW)")
     p.add_argument("--start", choices=("fixed", "random"), default=None,
                    help="training episodes start at the world's start (default) or on a random free cell drawn "
                         "from each agent's seed (exploring starts); evaluation always starts at the world's start")
     p.add_argument("--eps-start", type=float, default=None, help="ε of the first episode (default 0.9)")
-    p.add_argument("--eps-end", type=float, default=None, dest="eps_min", help="smallest ε (default 0.1)")
+    p.add_argument("--eps-end", type=float, default=None, dest="eps_min", metavar="EPS_END", help="smallest ε (default 0.1)")
     p.add_argument("--eps-step", type=float, default=None,
                    help="decrease of ε per finished episode (default 0.01; competent 0.002)")
     p.add_argument("--eval-every", type=int, default=None,
