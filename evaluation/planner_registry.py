@@ -20,6 +20,7 @@ from typing import Any, Callable
 
 from worldgen.continuous import DEFAULT_RADIUS_CELLS, checked_result, continuous_world
 from worldgen.errors import ParameterError, UnknownNameError
+from worldgen.names import did_you_mean, fold_case
 from worldgen.params import parse_float, parse_int
 from worldgen.planning import Budget, Outcome, Planner, PlanResult
 from worldgen.world import World
@@ -221,10 +222,11 @@ def planner_names() -> list[str]:
 
 
 def planner_spec(name: str) -> PlannerSpec:
-    """The spec of planner ``name``; :class:`UnknownNameError` if there is none."""
-    spec = _specs().get(name)
+    """The spec of planner ``name`` (case-insensitive where unambiguous); :class:`UnknownNameError` if none."""
+    specs = _specs()
+    spec = specs.get(name) or specs.get(fold_case(name, specs) or "")
     if spec is None:
-        raise UnknownNameError(f"unknown planner {name!r}; known: {', '.join(_specs())}")
+        raise UnknownNameError(f"unknown planner {name!r}{did_you_mean(name, specs)}; known: {', '.join(specs)}")
     return spec
 
 

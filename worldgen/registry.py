@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .errors import ParameterError, UnknownNameError
+from .names import did_you_mean
 from .world import World
 
 
@@ -89,10 +90,12 @@ def resolve(name: str) -> Resolved:
             return Resolved(_BUILTINS[name][0]())
         if name in _FAMILIES:
             return _FAMILIES[name][0]([], {})
-        raise UnknownNameError(f"unknown world {name!r}; known: {', '.join(sorted(_BUILTINS))}, "
+        hint = did_you_mean(name, [*_BUILTINS, *_FAMILIES])
+        raise UnknownNameError(f"unknown world {name!r}{hint}; known: {', '.join(sorted(_BUILTINS))}, "
                                f"or one of the families {', '.join(k + ':...' for k in sorted(_FAMILIES))}")
     if kind not in _FAMILIES:
-        raise UnknownNameError(f"unknown world family {kind!r} in {name!r}; known: {', '.join(sorted(_FAMILIES))}")
+        raise UnknownNameError(f"unknown world family {kind!r} in {name!r}{did_you_mean(kind, _FAMILIES)}; "
+                               f"known: {', '.join(sorted(_FAMILIES))}")
     pos, kw = split_spec(rest)
     return _FAMILIES[kind][0](pos, kw)
 

@@ -12,13 +12,16 @@ import argparse
 import math
 from pathlib import Path
 
+from rich.markup import escape
 from rich.table import Table
 
 from worldgen.errors import ParameterError
 from worldgen.planning import Budget
 from worldgen.registry import resolve
 
-from .console import console, print_json
+from evaluation.timing import format_seconds, split_time
+
+from .console import console, print_json, say
 
 
 def _parse_params(items: list[str]) -> dict[str, str]:
@@ -103,13 +106,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print_json(result.to_json(world))
         return 0
     length = f"{result.length_m:.2f} m" if math.isfinite(result.length_m) else "-"
-    console.print(f"[bold]{result.planner}[/] on [bold]{world.name}[/] {world.shape[0]}x{world.shape[1]}: "
-                  f"[bold]{result.outcome.value}[/], length {length}, time {result.time_s:.3f} s, "
-                  f"{len(result.trajectory)} points", highlight=False)
+    setup_s, solve_s = split_time(result.time_s, result.stats)
+    timing = (f"setup {format_seconds(setup_s)}, solve {format_seconds(solve_s)}" if "setup_time_s" in result.stats
+              else f"solve {format_seconds(solve_s)} (no separate setup)")
+    console.print(f"[bold]{escape(result.planner)}[/] on [bold]{escape(world.name)}[/] {world.shape[0]}x{world.shape[1]}: "
+                  f"[bold]{result.outcome.value}[/], length {length}, {timing}, {len(result.trajectory)} points", highlight=False)
+    if result.outcome.value != "reached" and result.stats.get("reason"):
+        say(f"reason: {result.stats['reason']}")
     table = Table(show_header=False, box=None)
     for k, v in result.stats.items():
-        table.add_row(str(k), f"{v:.4g}" if isinstance(v, float) else str(v))
+        if k != "reason":
+            table.add_row(escape(str(k)), escape(f"{v:.4g}" if isinstance(v, float) else str(v)))
     console.print(table)
     if out_path is not None:
-        console.print(f"wrote {out_path}")
+        say(f"wrote {out_path}")
     return 0

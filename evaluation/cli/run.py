@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .console import console, err_console
+from .console import console, err_console, message
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
     exp = validate(load_experiment(args.experiment))
     for note in exp.skipped:
-        err_console.print(f"[yellow]note:[/] {note}", highlight=False)
+        message("note", note, "yellow")
     with Store(args.db) as store:
         if args.check:
             work, skipped = pending_work(exp, store)
@@ -47,7 +47,7 @@ def _run(args: argparse.Namespace) -> int:
                       f"{summary.error_runs} failed ({summary.failed_cells} cells) in {summary.elapsed_s:.1f} s "
                       f"→ {args.db}", highlight=False)
         for e in summary.errors:
-            err_console.print(f"[red]failed:[/] {e}", highlight=False)
+            message("failed", str(e), "red")
         if not args.no_report:
             from ..report import write_report
 

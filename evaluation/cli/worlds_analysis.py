@@ -90,10 +90,11 @@ def cmd_segment(args: argparse.Namespace) -> int:
     zero = int(np.count_nonzero((m == 0) & ~world.occ))
     console.print(f"{world.name}: N={params.region}, λ={params.parts}: {seg.num_regions} regions "
                   f"({seg.grid_shape[0]}x{seg.grid_shape[1]}), {seg.num_nodes} border parts, "
-                  f"{zero} free cells with multiplier 0")
-    console.print("route: " + ("none" if route is None else f"{len(route)} border parts {route if len(route) <= 30 else ''}"))
+                  f"{zero} free cells with multiplier 0", markup=False)
+    console.print("route: " + ("none" if route is None else f"{len(route)} border parts {route if len(route) <= 30 else ''}"),
+                  markup=False)
     if args.output is not None:
-        console.print(f"wrote {args.output}")
+        console.print(f"wrote {args.output}", markup=False)
     return 0
 
 
@@ -222,9 +223,9 @@ def cmd_reward(args: argparse.Namespace) -> int:
         return 0
     free = ~world.occ
     console.print(f"{world.name}: {cfg.model} reward ({cfg.reading}, rs={cfg.rs}): free cells from "
-                  f"{values[free].min():.4g} to {values[free].max():.4g}; goal {values[world.goal]:.4g}")
+                  f"{values[free].min():.4g} to {values[free].max():.4g}; goal {values[world.goal]:.4g}", markup=False)
     if args.output is not None:
-        console.print(f"wrote {args.output}")
+        console.print(f"wrote {args.output}", markup=False)
     return 0
 
 

@@ -11,6 +11,7 @@ import argparse
 import re
 from pathlib import Path
 
+from rich.markup import escape
 from rich.status import Status
 from rich.table import Table
 
@@ -19,7 +20,7 @@ from worldgen.registry import Resolved, listing, resolve
 from worldgen.render import render_world
 from worldgen.world import World
 
-from .console import console, err_console
+from .console import console, err_console, say
 
 
 def describe(world: World) -> str:
@@ -90,11 +91,11 @@ def render_shown(resolved: Resolved, args: argparse.Namespace, out: Path) -> Pat
         from worldgen.london_render import render_3d
 
         render_3d(world, out)
-        console.print(f"wrote [bold]{out}[/] (3-D scene)", highlight=False)
+        console.print(f"wrote [bold]{escape(str(out))}[/] (3-D scene)", highlight=False)
         return out
     title = world.name if args.title is None else (args.title or None)
     img = render_world(world, out, scale=args.scale, title=title)
-    console.print(f"wrote [bold]{out}[/] ({img.shape[1]}x{img.shape[0]} px)", highlight=False)
+    console.print(f"wrote [bold]{escape(str(out))}[/] ({img.shape[1]}x{img.shape[0]} px)", highlight=False)
     return out
 
 
@@ -104,9 +105,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     world = resolved.world
     out = _prepare_output(args.output if args.output is not None else Path(default_image_name(world)))
     render_shown(resolved, args, out)
-    console.print(describe(world), highlight=False, soft_wrap=True)
+    say(describe(world))
     if resolved.note:
-        console.print(f"note: {resolved.note}", highlight=False)
+        say(f"note: {resolved.note}")
     return 0
 
 
@@ -131,18 +132,18 @@ def cmd_export(args: argparse.Namespace) -> int:
         from worldgen.london import export_scene
 
         written = export_scene(resolved.world, out)
-        console.print(f"wrote [bold]{written}[/] (3-D building mesh)", highlight=False)
-        console.print(describe(resolved.world), highlight=False, soft_wrap=True)
+        console.print(f"wrote [bold]{escape(str(written))}[/] (3-D building mesh)", highlight=False)
+        say(describe(resolved.world))
         return 0
     try:
         written = export_world(resolved.world, out)
     except OSError as exc:
         raise ParameterError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
     kind = "MovingAI map (grid only)" if str(out).lower().endswith(".map") else "world file"
-    console.print(f"wrote [bold]{written}[/] ({kind})", highlight=False)
-    console.print(describe(resolved.world), highlight=False, soft_wrap=True)
+    console.print(f"wrote [bold]{escape(str(written))}[/] ({kind})", highlight=False)
+    say(describe(resolved.world))
     if resolved.note:
-        console.print(f"note: {resolved.note}", highlight=False)
+        say(f"note: {resolved.note}")
     return 0
 
 

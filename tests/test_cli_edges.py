@@ -1,0 +1,70 @@
+"""The CLI at its edges: pipes, literal user text, --version, "did you mean", case-insensitive names."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evaluation.cli.main import main
+from worldgen.names import did_you_mean, fold_case
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_version(capsys) -> None:
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out.startswith("trapbench ") and len(out.split()) == 2
+
+
+def test_piped_output_is_not_wrapped(tmp_path) -> None:
+    """A long result line and a long error line each stay one line when stdout/stderr is a pipe."""
+    long_name = "trap:size=30,traps=2,seed=3,clutter=0.01"
+    proc = subprocess.run([sys.executable, "-m", "evaluation.cli.main", "plan", long_name, "-p", "astar"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert first.startswith("astar on ") and first.endswith("points") and "solve" in first
+    bad = str(tmp_path / ("x" * 120) / "y.png")
+    proc = subprocess.run([sys.executable, "-m", "evaluation.cli.main", "plan", "nonesuch" * 12, "-p", "astar",
+                           "-o", bad], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_toml_table_names_are_printed_literally(capsys, tmp_path) -> None:
+    toml = tmp_path / "bad.toml"
+    toml.write_text('name = "bad"\nworlds = ["fig13"]\n\n[[planner]]\nname = "astar"\nseeds = "x"\n')
+    code, _, err = run(capsys, "run", str(toml), "--db", str(tmp_path / "s.db"), "--check")
+    assert code == 2 and "[[planner]] #1: seeds must be an integer" in err
+
+
+def test_did_you_mean_helpers() -> None:
+    assert "'fig13'" in did_you_mean("fig14", ["fig13", "env1", "london"])
+    assert did_you_mean("zzzz", ["fig13", "env1"]) == ""
+    assert fold_case("RRT", ["rrt", "rrtstar"]) == "rrt"
+    assert fold_case("a", ["A", "a"]) is None  # ambiguous: both differ only by case
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (("plan", "fig14", "-p", "astar"), "did you mean 'fig13'"),
+    (("plan", "tarp:size=20", "-p", "astar"), "did you mean 'trap'"),
+    (("plan", "fig13", "-p", "rrtt"), "did you mean 'rrt'"),
+])
+def test_unknown_names_suggest(capsys, argv, hint) -> None:
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and hint in err and len(err.strip().splitlines()) == 1
+
+
+def test_planner_name_case_insensitive(capsys) -> None:
+    code, out, _ = run(capsys, "plan", "fig13", "-p", "ASTAR")
+    assert code == 0 and "reached" in out
