@@ -2,7 +2,7 @@
 
 File format (every key except ``name`` and at least one entry is optional)::
 
-    name = "quick"                 # experiment name (letters, digits, - _ .); reports/NAME.md
+    name = "quick"                 # experiment name (letters, digits, - _ .); trapbench-out/NAME.md
     description = "one line"
     seed = 0                       # default first seed of every entry
     worlds = ["fig13", "env1"]     # world names as `trapbench worlds` resolves them

@@ -68,3 +68,45 @@ def test_unknown_names_suggest(capsys, argv, hint) -> None:
 def test_planner_name_case_insensitive(capsys) -> None:
     code, out, _ = run(capsys, "plan", "fig13", "-p", "ASTAR")
     assert code == 0 and "reached" in out
+
+
+@pytest.mark.parametrize("argv", [
+    ("plan", "fig13", "-p", "astar", "-o", "pyproject.toml/x.png"),
+    ("worlds", "show", "fig13", "-o", "pyproject.toml/x.png"),
+    ("worlds", "reward", "fig13", "--model", "cumulative", "-o", "/proc/trapbench-x.png"),
+    ("train", "fig13", "--agents", "1", "--episodes", "1", "-o", "pyproject.toml/run"),
+    ("train", "fig13", "--agents", "1", "--episodes", "1", "-o", "/proc/trapbench-x"),
+    ("run", "quick", "--report", "/proc/trapbench-x.md"),
+    ("run", "quick", "--report", "pyproject.toml/q.md"),
+])
+def test_output_locations_checked_first(capsys, monkeypatch, tmp_path, argv) -> None:
+    """A bad output location is one line and exit 2 before any work (no store is even created)."""
+    monkeypatch.chdir(ROOT)
+    argv = tuple(a.replace("pyproject.toml", str(ROOT / "pyproject.toml")) for a in argv)
+    if argv[0] == "run":
+        argv = (*argv, "--db", str(tmp_path / "s.db"))
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and ("is a file, not a folder" in err or "cannot" in err)
+    assert not (tmp_path / "s.db").exists()
+
+
+def test_report_checks_every_output_first(capsys, tmp_path) -> None:
+    db = tmp_path / "s.db"
+    toml = tmp_path / "tiny.toml"
+    toml.write_text('name = "tiny"\nworlds = ["fig13"]\n\n[[planner]]\nname = "astar"\nseeds = 1\n')
+    assert run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q")[0] == 0
+    for flags in (("-o", "/proc/x.md"), ("-o", str(tmp_path / "r.md"), "--csv", "/proc/r.csv"),
+                  ("-o", str(tmp_path / "r.md"), "--arena", "/proc/a.db")):
+        code, _, err = run(capsys, "report", "--db", str(db), *flags)
+        assert code == 2 and "cannot write in /proc" in err
+        assert not (tmp_path / "r.md").exists()
+
+
+def test_run_writes_its_report_to_the_user_output_folder(capsys, tmp_path, monkeypatch) -> None:
+    """The default report location is trapbench-out/NAME.md, never the tracked reports/ folder."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tiny.toml").write_text('name = "tiny"\nworlds = ["fig13"]\n\n[[planner]]\nname = "astar"\nseeds = 1\n')
+    code, out, _ = run(capsys, "run", "tiny.toml", "--db", "s.db", "-q")
+    assert code == 0 and (tmp_path / "trapbench-out" / "tiny.md").is_file()
+    assert not (tmp_path / "reports").exists()

@@ -22,6 +22,7 @@ from worldgen.registry import resolve
 from evaluation.timing import format_seconds, split_time
 
 from .console import console, print_json, say
+from .outputs import check_output_file
 
 
 def _parse_params(items: list[str]) -> dict[str, str]:
@@ -90,10 +91,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         out_path = Path(args.output)
         if out_path.suffix.lower() != ".png":
             raise ParameterError(f"-o {args.output}: the image is written as PNG; give a .png file name")
-        try:
-            out_path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ParameterError(f"-o {args.output}: cannot create the folder: {exc.strerror or exc}") from None
+        check_output_file(out_path)
     world = resolve(args.world).world
     result = planner.plan(world, Budget(time_s=budget_s, steps=steps), seed)
     if out_path is not None:

@@ -1,10 +1,14 @@
-"""``trapbench report --db results.db [--preset NAME] -o reports/NAME.md``: the markdown report of a stored experiment."""
+"""``trapbench report --db results.db [--preset NAME] [-o PATH]``: the markdown report of a stored experiment.
+
+Every output location (``-o``, ``--csv``, ``--arena``) is checked before anything is written.
+"""
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
 from .console import console
+from .outputs import OUTPUT_DIR, check_output_file, default_report_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--db", default="results.db", help="results store (default results.db)")
     p.add_argument("--preset", "--experiment", dest="experiment", default=None, metavar="NAME",
                    help="experiment name in the store (default: the one run last)")
-    p.add_argument("-o", "--output", default=None, help="report path (default reports/NAME.md)")
+    p.add_argument("-o", "--output", default=None, metavar="PATH",
+                   help=f"report path (default {OUTPUT_DIR}/NAME.md; figures go beside it)")
     p.add_argument("--csv", default=None, metavar="PATH", help="also export the runs as CSV")
     p.add_argument("--arena", default=None, metavar="PATH",
                    help="also export the runs as an SQLite file in OMPL's Planner Arena schema")
@@ -41,7 +46,11 @@ def _report(args: argparse.Namespace) -> int:
         name = args.experiment or exps[0]["name"]
         if store.experiment(name) is None:
             raise UnknownNameError(f"{args.db}: no experiment {name!r}; stored: {', '.join(e['name'] for e in exps)}")
-        out = Path(args.output) if args.output else Path("reports") / f"{name}.md"
+        out = check_output_file(args.output or default_report_path(name))
+        if args.csv:
+            check_output_file(args.csv, "--csv")
+        if args.arena:
+            check_output_file(args.arena, "--arena")
         write_report(store, name, out)
         console.print(f"report → {out}", highlight=False)
         keys = experiment_run_keys(store, name)

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from .console import console, err_console, message
+from .outputs import OUTPUT_DIR, check_output_file, default_report_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", "-j", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--db", default="results.db", help="results store (SQLite; default results.db)")
     p.add_argument("--report", "-o", default=None, metavar="PATH",
-                   help="where to write the report (default reports/NAME.md)")
+                   help=f"where to write the report (default {OUTPUT_DIR}/NAME.md)")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
     p.add_argument("--check", action="store_true", help="only validate the experiment and say what would run")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
@@ -33,6 +33,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
     exp = validate(load_experiment(args.experiment))
+    report_path = None if args.no_report or args.check else check_output_file(
+        args.report or default_report_path(exp.name), "--report")
     for note in exp.skipped:
         message("note", note, "yellow")
     with Store(args.db) as store:
@@ -51,7 +53,6 @@ def _run(args: argparse.Namespace) -> int:
         if not args.no_report:
             from ..report import write_report
 
-            out = Path(args.report) if args.report else Path("reports") / f"{exp.name}.md"
-            write_report(store, exp.name, out)
-            console.print(f"report → {out}", highlight=False)
+            write_report(store, exp.name, report_path)
+            console.print(f"report → {report_path}", highlight=False)
     return 1 if summary.error_runs else 0

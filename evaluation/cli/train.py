@@ -22,6 +22,7 @@ import numpy as np
 from worldgen.errors import ParameterError
 
 from .console import console, err_console, print_json
+from .outputs import check_output_dir
 
 AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning")
 #: Options that set a network trainer's hyper-parameters (not the tabular agent's).
@@ -189,8 +190,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--threads must be at least 1, got {args.threads}")
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.output is not None and args.output.exists() and not args.output.is_dir():
-        raise ParameterError(f"output {args.output} exists and is not a directory")
+    if args.output is not None:
+        check_output_dir(args.output)
     world = load_world(args.world)
     rcfg = _reward_config(args)
     cfg = _agent_config(args)

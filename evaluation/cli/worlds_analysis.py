@@ -22,6 +22,7 @@ from worldgen.registry import resolve
 from worldgen.segmentation import Segmentation, SegmentationParams, segment
 from worldgen.world import World
 
+from .outputs import check_output_file
 from .console import console, print_json
 
 
@@ -57,13 +58,9 @@ def register(wsub: argparse._SubParsersAction) -> None:
 
 
 def _prepare_output(path: Path) -> Path:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"-o {path}: cannot create the folder {path.parent}: {exc.strerror or exc}") from None
     if path.suffix.lower() != ".png":
         raise ParameterError(f"-o {path}: the picture is written as PNG; give a .png file name")
-    return path
+    return check_output_file(path)
 
 
 def _save(fig, path: Path) -> None:

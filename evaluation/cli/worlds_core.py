@@ -21,6 +21,7 @@ from worldgen.render import render_world
 from worldgen.world import World
 
 from .console import console, err_console, say
+from .outputs import check_output_file
 
 
 def describe(world: World) -> str:
@@ -36,11 +37,7 @@ def default_image_name(world: World) -> str:
 
 
 def _prepare_output(path: Path) -> Path:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"-o {path}: cannot create the folder {path.parent}: {exc.strerror or exc}") from None
-    return path
+    return check_output_file(path)
 
 
 # --------------------------------------------------------------------------------------- list
