@@ -424,3 +424,22 @@ def validate(exp: Experiment) -> Experiment:
             raise type(exc)(f"{exp.path or exp.name}: world {w!r}: {exc}") if not isinstance(exc, FileFormatError) \
                 else exc from None
     return exp
+
+
+def check_replaces(exp: Experiment, stored: dict[str, Any] | None, replace: bool) -> None:
+    """Refuse to run ``exp`` under a name whose stored definition differs, unless ``replace``.
+
+    ``stored`` is the store's row of the same name (``Store.experiment``). Definitions are compared
+    as parsed TOML, so a comment or layout change is not a change; a changed one would silently
+    replace the stored definition and rewrite its report from other runs.
+    """
+    if stored is None or replace or stored.get("config_hash") == exp.config_hash:
+        return
+    try:
+        same = tomllib.loads(stored.get("source") or "") == tomllib.loads(exp.source)
+    except tomllib.TOMLDecodeError:
+        same = False
+    if not same:
+        raise ParameterError(f"experiment {exp.name!r} is stored with another definition (from "
+                             f"{stored.get('origin') or 'an unknown source'}); rename it, use another --db, or "
+                             f"give --replace to replace the stored definition")

@@ -110,3 +110,22 @@ def test_run_writes_its_report_to_the_user_output_folder(capsys, tmp_path, monke
     code, out, _ = run(capsys, "run", "tiny.toml", "--db", "s.db", "-q")
     assert code == 0 and (tmp_path / "trapbench-out" / "tiny.md").is_file()
     assert not (tmp_path / "reports").exists()
+
+
+def test_run_refuses_a_changed_experiment_without_replace(capsys, tmp_path) -> None:
+    db, toml = tmp_path / "s.db", tmp_path / "tiny.toml"
+    base = 'name = "tiny"\nworlds = ["fig13"]\n\n[[planner]]\nname = "astar"\nseeds = 1\n'
+    toml.write_text(base)
+    assert run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q")[0] == 0
+    toml.write_text("# a comment is not a change\n" + base)
+    assert run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q")[0] == 0
+    toml.write_text(base.replace('["fig13"]', '["env1"]'))
+    code, _, err = run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q")
+    assert code == 2 and "--replace" in err and len(err.strip().splitlines()) == 1
+    from evaluation.store import Store
+
+    with Store(db) as store:
+        assert "fig13" in store.experiment("tiny")["source"]  # nothing replaced
+    assert run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q", "--replace")[0] == 0
+    with Store(db) as store:
+        assert "env1" in store.experiment("tiny")["source"]

@@ -20,13 +20,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-report", action="store_true", help="do not write the report")
     p.add_argument("--check", action="store_true", help="only validate the experiment and say what would run")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+    p.add_argument("--replace", action="store_true",
+                   help="run even when the store holds a different experiment of the same name (replaces its definition)")
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from worldgen.errors import ParameterError
 
-    from ..experiment import load_experiment, validate
+    from ..experiment import check_replaces, load_experiment, validate
     from ..runner import pending_work, run_experiment
     from ..store import Store
 
@@ -38,6 +40,7 @@ def _run(args: argparse.Namespace) -> int:
     for note in exp.skipped:
         message("note", note, "yellow")
     with Store(args.db) as store:
+        check_replaces(exp, store.experiment(exp.name), args.replace)
         if args.check:
             work, skipped = pending_work(exp, store)
             console.print(f"{exp.name}: {exp.n_runs()} runs in {len(exp.cells())} cells over "
