@@ -129,3 +129,19 @@ def test_run_refuses_a_changed_experiment_without_replace(capsys, tmp_path) -> N
     assert run(capsys, "run", str(toml), "--db", str(db), "--no-report", "-q", "--replace")[0] == 0
     with Store(db) as store:
         assert "env1" in store.experiment("tiny")["source"]
+
+
+@pytest.mark.parametrize("sig, delay", [("SIGINT", 1.0), ("SIGINT", 8.0), ("SIGTERM", 8.0)])
+def test_scen_interrupted_exits_130_without_traceback(movingai_dir, sig, delay) -> None:
+    """Ctrl-C (or SIGTERM) while loading or while a compiled A* kernel runs: 'interrupted', exit 130."""
+    import signal
+    import time
+
+    m = movingai_dir / "London_0_1024.map"
+    proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli.main", "scen", str(m), f"{m}.scen"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip() == "interrupted" and "Traceback" not in err

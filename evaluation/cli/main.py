@@ -14,9 +14,6 @@ import sys
 from types import FrameType
 from typing import Sequence
 
-from worldgen.errors import TrapbenchError
-
-from .console import err_console, message
 
 #: Command modules, in the order their commands appear in ``--help``.
 COMMAND_MODULES = ("worlds", "plan", "scen", "train", "run", "report")
@@ -26,6 +23,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse that exits 2 with one line (its default already uses 2; keep the message short)."""
 
     def error(self, message_: str) -> None:  # type: ignore[override]
+        from .console import message
+
         message("error", f"{self.prog}: {message_}")
         raise SystemExit(2)
 
@@ -64,25 +63,64 @@ def _interrupted(exc: BaseException) -> bool:
     return False
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command != "run" and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-        try:
-            signal.signal(signal.SIGTERM, _terminate)
-        except ValueError:  # not the main thread: leave SIGTERM alone
-            pass
+def _set_sigterm(handler: object) -> object:
+    """Install a SIGTERM handler; the previous one (None off the main thread, where it cannot be set)."""
     try:
-        code = args.handler(args)
-    except TrapbenchError as exc:
-        message("error", str(exc))
-        return 2
+        return signal.signal(signal.SIGTERM, handler)  # type: ignore[arg-type]
+    except ValueError:
+        return None
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    previous = _set_sigterm(_terminate) if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL else None
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command == "run" and previous is not None:
+            _set_sigterm(previous)  # the runner handles SIGTERM itself (it owns worker processes)
+            previous = None
+        return int(args.handler(args) or 0)
+    finally:
+        if previous is not None:
+            _set_sigterm(previous)
+
+
+def _forget_unhandled_interrupt() -> None:
+    """Clear CPython's "unhandled Ctrl-C" flag after the interrupt was handled here.
+
+    An interrupt landing inside code an extension module runs through ``PyRun_String`` while it is
+    imported sets that flag even when the ``KeyboardInterrupt`` is caught, and the interpreter then
+    kills itself with SIGINT at exit instead of returning our 130.
+    """
+    import ctypes
+
+    try:
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (AttributeError, ValueError):  # another interpreter build: nothing to clear
+        pass
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; every import beyond the standard library happens inside, so Ctrl-C while
+    loading is handled like Ctrl-C while working."""
+    try:
+        return _run(argv)
     except (KeyboardInterrupt, SystemError) as exc:
         if not _interrupted(exc):
             raise
-        err_console.print("[bold red]interrupted[/]")
+        sys.stdout.flush()
+        sys.stderr.write("interrupted\n")
+        sys.stderr.flush()
+        _forget_unhandled_interrupt()
         return 130
-    return int(code or 0)
+    except Exception as exc:
+        from worldgen.errors import TrapbenchError
+
+        if not isinstance(exc, TrapbenchError):
+            raise
+        from .console import message
+
+        message("error", str(exc))
+        return 2
 
 
 if __name__ == "__main__":
