@@ -145,3 +145,25 @@ def test_scen_interrupted_exits_130_without_traceback(movingai_dir, sig, delay) 
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.strip() == "interrupted" and "Traceback" not in err
+
+
+@pytest.mark.parametrize("command", ["scen", "train", "run", "report", "plan", "worlds reward"])
+def test_help_is_plain_and_complete(capsys, command) -> None:
+    """No reST markup in --help; every option has a help line; defaults the help omits are shown."""
+    code, out, _ = run(capsys, *command.split(), "--help")
+    assert code == 0
+    assert "``" not in out and ":mod:" not in out and ":class:" not in out
+    if command == "train":
+        for flag in ("--reward", "--omega", "--rho"):
+            line = out.split(f"  {flag} ")[1].split("\n  --")[0]
+            assert len(line.split()) > 3, line
+        assert "(default cumulative)" in " ".join(out.split())
+    if command == "worlds reward":
+        assert "reward model" in out.split("--model")[2]
+
+
+def test_plain_text_strips_rest() -> None:
+    from evaluation.cli.main import plain_text
+
+    assert plain_text("``a b`` :mod:`learned.tabular` :class:`~worldgen.errors.ParameterError`") == \
+        "a b learned.tabular ParameterError"

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import signal
 import sys
+import textwrap
 from types import FrameType
 from typing import Sequence
 
@@ -19,8 +21,47 @@ from typing import Sequence
 COMMAND_MODULES = ("worlds", "plan", "scen", "train", "run", "report")
 
 
+#: reST roles and literals of the command modules' docstrings, which serve as their --help text.
+_REST_ROLE = re.compile(r":[a-z]+:`~?([^`<]*?)(?:\s*<[^>]*>)?`")
+_REST_LITERAL = re.compile(r"``([^`]*)``")
+
+
+def plain_text(doc: str) -> str:
+    """A docstring without its reST markup (``x`` and :mod:`a.b` become x and a.b; ~a.b becomes b)."""
+    def role(m: re.Match[str]) -> str:
+        text = m.group(1)
+        return text.rsplit(".", 1)[-1] if m.group(0).split("`")[1].startswith("~") else text
+
+    return _REST_LITERAL.sub(r"\1", _REST_ROLE.sub(role, doc))
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Keeps the description's paragraphs (re-filling each) and shows every default the help omits."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        return "\n\n".join(super(_Formatter, self)._fill_text(p, width, indent) for p in text.split("\n\n"))
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or default is None or default is False or default == argparse.SUPPRESS
+                or action.required or isinstance(action, argparse._HelpAction)):
+            return text
+        return f"{text} (default {str(default).replace('%', '%%')})".strip()
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with one line (its default already uses 2; keep the message short)."""
+    """argparse that exits 2 with one line (its default already uses 2; keep the message short), and
+    shows plain help text (no reST markup, paragraphs kept, defaults shown)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        if isinstance(kwargs.get("description"), str):
+            kwargs["description"] = plain_text(kwargs["description"])  # type: ignore[arg-type]
+        kwargs["formatter_class"] = _Formatter
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
 
     def error(self, message_: str) -> None:  # type: ignore[override]
         from .console import message

@@ -32,20 +32,21 @@ NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train independent DQN / DDQN / SB3-DQN / tabular Q-learning agents on a grid world",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
-    p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative")
+    p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative",
+                   help="reward model: traditional (crash and reach only) or the paper's cumulative map, eq. (8)")
     p.add_argument("--reading", choices=("literal", "potential"), default="literal",
                    help="how the cumulative map becomes a step reward (default literal)")
     p.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
     p.add_argument("--rs-reading", choices=("markov", "entry"), default="markov",
                    help="which connectivity C(i, j, k) RS uses: markov (per cell, default) or entry (j = the border "
                         "the agent entered its region through; j joins the observation); needs --rs hard or soft")
-    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant (default: RewardConfig)")
-    p.add_argument("--l", type=int, dest="l", default=None, help="half side of the l-square")
-    p.add_argument("--omega", type=float, default=None)
-    p.add_argument("--rho", type=float, default=None)
+    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant C ≤ R_reach/2 (default 0.5)")
+    p.add_argument("--l", type=int, dest="l", default=None, help="safety range l: the (2l+1)² square (default 1)")
+    p.add_argument("--omega", type=float, default=None, help="soft RS decision ω in (0, 1), eq. (11) (default 0.5)")
+    p.add_argument("--rho", type=float, default=None, help="soft RS decision ρ in (0, 1), eq. (11) (default 0.5)")
     p.add_argument("--region", type=int, default=None, help="RS region side N")
     p.add_argument("--parts", type=int, default=None, help="RS parts per side λ")
     p.add_argument("--agents", type=int, default=100, help="number of independent agents (default 100)")
@@ -216,10 +217,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, reward: Any, seeds: list[int]) -> Any:
     import torch
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[info]}")]
+               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+               TextColumn("{task.fields[info]}")]
     total = args.agents * cfg.episodes
     with Progress(*columns, console=err_console, transient=True) as bar:
         task = bar.add_task(f"train {args.agent}", total=total, info="")

@@ -38,7 +38,8 @@ def register(wsub: argparse._SubParsersAction) -> None:
 
     r = wsub.add_parser("reward", help="reward map (value of arriving in each cell) as a heat map or JSON")
     r.add_argument("world", metavar="WORLD", help="world name, e.g. fig13, env1, trap:seed=3")
-    r.add_argument("--model", choices=("traditional", "cumulative"), required=True)
+    r.add_argument("--model", choices=("traditional", "cumulative"), required=True,
+                   help="reward model: traditional (crash and reach only) or the paper's cumulative map, eq. (8)")
     r.add_argument("--reading", choices=("literal", "potential"), default="literal",
                    help="per-step reading (the map is R(s'); with 'potential' the picture shows Φ)")
     r.add_argument("--rs", choices=("none", "hard", "soft"), default="none", help="region segmentation decision")
