@@ -167,3 +167,18 @@ def test_plain_text_strips_rest() -> None:
 
     assert plain_text("``a b`` :mod:`learned.tabular` :class:`~worldgen.errors.ParameterError`") == \
         "a b learned.tabular ParameterError"
+
+
+def test_map_export_carries_the_attribution_beside_it(capsys, tmp_path) -> None:
+    from worldgen.movingai import attribution_path, read_map, write_map
+    from worldgen.generators import fig13
+    from dataclasses import replace
+
+    world = fig13()
+    plain = write_map(world, tmp_path / "plain.map")
+    assert not attribution_path(plain).exists()  # nothing to attribute
+    attributed = replace(world, metadata={**world.metadata, "attribution": "© OpenStreetMap contributors (ODbL)"})
+    written = write_map(attributed, tmp_path / "osm.map")
+    text = attribution_path(written).read_text(encoding="utf-8")
+    assert "© OpenStreetMap contributors (ODbL)" in text and text.startswith("osm.map:")
+    assert (read_map(written) == world.occ).all()  # the map itself stays a plain MovingAI map

@@ -222,12 +222,27 @@ def map_text(occ: np.ndarray | World) -> bytes:
     return f"type octile\nheight {h}\nwidth {w}\nmap\n".encode() + body.tobytes()
 
 
+def attribution_path(map_path: str | os.PathLike[str]) -> Path:
+    """Where the attribution of an exported ``.map`` goes: ``NAME.map.attribution.txt`` beside it."""
+    p = Path(map_path)
+    return p.with_name(p.name + ".attribution.txt")
+
+
 def write_map(occ: np.ndarray | World, path: str | os.PathLike[str]) -> Path:
     """Write a grid (or a world's grid) as a MovingAI ``.map`` file, atomically; returns the path.
 
-    Start, goal, cell size and the rest are not part of the format and are lost.
+    Start, goal, cell size and the rest are not part of the format and are lost. The format has
+    no comment lines (readers take every line after ``map`` as a grid row), so a world that
+    carries an attribution (``metadata["attribution"]``, e.g. the OSM footprints of the London
+    block) gets it in a text file beside the map (:func:`attribution_path`), with the world's name.
     """
-    return atomic_write(path, map_text(occ))
+    written = atomic_write(path, map_text(occ))
+    if isinstance(occ, World) and occ.metadata.get("attribution"):
+        lines = [f"{written.name}: the MovingAI map of trapbench world {occ.name!r}",
+                 f"attribution: {occ.metadata['attribution']}"]
+        lines += [f"{k}: {occ.metadata[k]}" for k in ("licence", "license") if isinstance(occ.metadata.get(k), str)]
+        atomic_write(attribution_path(written), ("\n".join(lines) + "\n").encode())
+    return written
 
 
 # ----------------------------------------------------------------------------- .scen

@@ -121,6 +121,7 @@ def add_export_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write a world to a MovingAI map or the toolkit's world file, by the output's extension."""
+    from worldgen.movingai import attribution_path
     from worldgen.worldfile import export_world
 
     resolved = resolve(args.world)
@@ -138,6 +139,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise ParameterError(f"-o {out}: cannot write: {exc.strerror or exc}") from None
     kind = "MovingAI map (grid only)" if str(out).lower().endswith(".map") else "world file"
     console.print(f"wrote [bold]{escape(str(written))}[/] ({kind})", highlight=False)
+    if kind.startswith("MovingAI") and attribution_path(written).is_file():
+        say(f"wrote {attribution_path(written)} (attribution: the .map format has no comment lines)")
     say(describe(resolved.world))
     if resolved.note:
         say(f"note: {resolved.note}")
