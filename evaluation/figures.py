@@ -60,8 +60,10 @@ def rate_bars(rates: dict[str, dict[str, Interval]], path: str | os.PathLike[str
 
 
 def learning_curves(curves: dict[str, np.ndarray], path: str | os.PathLike[str], *, ylabel: str = "episode return",
-                    title: str = "", smooth: int = 1) -> Path:
-    """``curves[label]`` is an (agents, episodes) array; draws the mean with a ± std band per label."""
+                    title: str = "", smooth: int = 1, ylim: tuple[float, float] | None = None) -> Path:
+    """``curves[label]`` is an (agents, episodes) array; draws the mean with a ± std band per label.
+
+    ``ylim`` fixes the axis (a success share: 0–1, so a flat 0 is not drawn on a ±0.04 axis)."""
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     for i, (lab, arr) in enumerate(curves.items()):
         a = np.asarray(arr, dtype=float)
@@ -76,6 +78,8 @@ def learning_curves(curves: dict[str, np.ndarray], path: str | os.PathLike[str],
         ax.fill_between(ep, mean - std, mean + std, color=c, alpha=0.2, lw=0)
     ax.set_xlabel("episode")
     ax.set_ylabel(ylabel)
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     ax.grid(alpha=0.3)
     if title:
         ax.set_title(title)

@@ -2,10 +2,17 @@
 
 A report holds, for the experiment's runs in the store:
 
-- outcome rates per planner/agent and world with Wilson 95 % intervals, and the paper's Table 6
-  beside ours for entries that name a Table 6 row (``paper = "DQN-RS"``);
-- path length, optimality ratio (length / A* optimum) and planning/inference time: mean and IQM
-  with seeded bootstrap 95 % intervals, over the runs that reached the goal;
+- the experiment's scale first (runs per world for each entry, training episodes), and a plain
+  warning when it is a small-scale run;
+- outcome rates per planner/agent and world with Wilson 95 % intervals; why planner runs stopped
+  short (their commonest reasons and the budget); the paper's Table 6 beside ours for entries
+  that name a Table 6 row (``paper = "DQN-RS"``), each row labelled with whether it follows the
+  paper's protocol (100 agents per world, Table 4 settings) — only those are read as agreement or
+  disagreement;
+- path length, optimality ratio (length / A* optimum), solve and setup time
+  (:mod:`evaluation.timing`): mean and IQM with seeded bootstrap 95 % intervals, over the runs
+  that reached the goal; no interval where it carries no information (n = 1, all values equal),
+  no IQM below :data:`MIN_IQM_N` values, times with a unit that keeps three figures;
 - for learned agents: episodes to converge, environment steps and training wall time; and,
   where the experiment trains the same agent with the traditional and a cumulative reward, the
   training-efficiency gain beside the paper's 30.8 %;
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from collections import Counter, defaultdict
 from dataclasses import dataclass
@@ -34,6 +42,7 @@ from . import figures
 from .experiment import Entry, parse_experiment, run_key
 from .stats import Interval, bootstrap_ci, iqm, wilson
 from .store import Store, environment
+from .timing import format_seconds, split_time
 
 #: The paper's Table 6: trapped rate (%) of 100 agents per agent type, in Env1–Env4.
 PAPER_TABLE6: dict[str, tuple[int, int, int, int]] = {
@@ -46,6 +55,10 @@ PAPER_TABLE6_N = 100
 #: The paper's claim (abstract, §V): training efficiency with the cumulative reward 30.8 % higher.
 PAPER_EFFICIENCY_GAIN = 0.308
 OUTCOMES = ("reached", "trapped", "crashed", "failed")
+#: Fewest values an IQM is printed for: below it the IQM is one or two middle values, no new figure.
+MIN_IQM_N = 4
+#: Fewest runs per cell for the report not to call itself a small-scale run.
+FULL_SCALE_N = 20
 
 
 @dataclass
@@ -105,6 +118,7 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
              f"{n_ok} runs finished, {n_err} failed with an error, {sum(missing.values())} not run, "
              f"over {len(worlds)} worlds ({', '.join(worlds)}).")
     L.append("")
+    _scale(L, entries, worlds, by)
     if exp.skipped:
         L.append("Skipped optional entries (not available in the installation that ran this): " +
                  "; ".join(exp.skipped) + ".")
@@ -120,6 +134,7 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
 
     labels = [e.label for e in entries]
     _outcome_tables(L, labels, worlds, by)
+    _short_reasons(L, entries, worlds, by)
     _paper_table6(L, entries, by)
     _rate_figure(L, labels, worlds, by, fig_dir, out.parent)
     _metric_tables(L, labels, worlds, by)
@@ -184,16 +199,112 @@ def _outcome_tables(L: list[str], labels: list[str], worlds: list[str], by: Any)
     L.append("")
 
 
+def _cell_sizes(e: Entry, worlds: list[str], by: Any) -> list[int]:
+    return [len(_ok(by.get((e.label, w), []))) for w in worlds if by.get((e.label, w))]
+
+
+def _episodes(e: Entry, worlds: list[str], by: Any) -> int | None:
+    eps = [r["train_episodes"] for w in worlds for r in _ok(by.get((e.label, w), [])) if r.get("train_episodes")]
+    return max(eps) if eps else None
+
+
+def _scale(L: list[str], entries: list[Entry], worlds: list[str], by: Any) -> None:
+    """State the experiment's scale first: runs per cell for each entry, episodes for agents."""
+    parts = []
+    smallest = None
+    for e in entries:
+        sizes = _cell_sizes(e, worlds, by)
+        if not sizes:
+            continue
+        lo, hi = min(sizes), max(sizes)
+        n = f"{lo}" if lo == hi else f"{lo}–{hi}"
+        if e.kind == "agent":
+            eps = _episodes(e, worlds, by)
+            parts.append(f"{e.label} {n} agents" + (f" × {eps} episodes" if eps else ""))
+        else:
+            parts.append(f"{e.label} {n} seed{'s' if hi > 1 else ''}")
+        if hi > 1:  # an entry run with one seed everywhere is a deterministic planner (A*, APF)
+            smallest = lo if smallest is None else min(smallest, lo)
+    if not parts:
+        return
+    L.append("**Scale** (runs per world): " + "; ".join(parts) + ".")
+    L.append("")
+    if smallest is not None and smallest < FULL_SCALE_N:
+        L.append(f"**A small-scale run.** Some cells of a seeded planner or agent hold fewer than {FULL_SCALE_N} "
+                 "runs, so their rates carry "
+                 "wide intervals; read it as a check that every planner and agent runs end to end, not as "
+                 "evidence for or against the paper. The comparison with the paper's figures is made only "
+                 "for rows that follow the paper's protocol, and labelled where a row does not.")
+        L.append("")
+
+
+def _reason_kind(reason: str) -> str:
+    """A reason with its numbers blanked, so runs stopped for the same cause group together."""
+    return re.sub(r"-?\d+(\.\d+)?", "#", reason or "no reason recorded").strip()
+
+
+def _budget_text(e: Entry) -> str:
+    b = e.budget
+    parts = ([f"{b.time_s:g} s"] if b.time_s is not None else []) + \
+            ([f"{b.steps} steps (collision checks for OMPL)"] if b.steps is not None else [])
+    return " and ".join(parts) or "the planner's default"
+
+
+def _short_reasons(L: list[str], entries: list[Entry], worlds: list[str], by: Any) -> None:
+    """Why runs did not reach the goal, per planner cell: the commonest reasons and the budget."""
+    lines = []
+    for e in entries:
+        if e.kind != "planner":
+            continue
+        for w in worlds:
+            short = [r for r in _ok(by.get((e.label, w), [])) if r["outcome"] != "reached"]
+            if not short:
+                continue
+            kinds = Counter((r["outcome"], _reason_kind(r.get("reason") or "")) for r in short)
+            said = "; ".join(f"{n} {oc}: {why}" for (oc, why), n in kinds.most_common(2))
+            more = len(kinds) - 2
+            lines.append(f"- {e.label} on {w} ({len(short)} of {len(_ok(by[(e.label, w)]))} runs, budget "
+                         f"{_budget_text(e)}): {said}" + (f"; and {more} other reasons" if more > 0 else ""))
+    if not lines:
+        return
+    L.append("## Why planner runs stopped short")
+    L.append("")
+    L.append("Numbers in the reasons are replaced by #. An OMPL approximate solution (the budget ran out before "
+             "start and goal were joined) is `failed`, never `trapped`: `trapped` is a planner stopping on its own "
+             "short of the goal (docs/planners.md, \"Outcomes\").")
+    L.append("")
+    L.extend(lines)
+    L.append("")
+
+
+def _follows_table6_protocol(e: Entry, by: Any) -> tuple[bool, str]:
+    """Whether a row is run as the paper's Table 6 is: 100 agents per world, the Table 4 training
+    settings (no override of the episode count). Returns the verdict and, when not, why."""
+    sizes = [len(_ok(by.get((e.label, w), []))) for w in PAPER_TABLE6_WORLDS]
+    why = []
+    if min(sizes) == 0:
+        why.append(f"not run on every one of {', '.join(PAPER_TABLE6_WORLDS)}")
+    elif min(sizes) < PAPER_TABLE6_N:
+        why.append(f"{min(sizes)} agents per world, not {PAPER_TABLE6_N}")
+    if e.params.get("episodes") is not None:
+        why.append(f"{e.params['episodes']} training episodes set by the experiment")
+    return not why, ", ".join(why)
+
+
 def _paper_table6(L: list[str], entries: list[Entry], by: Any) -> None:
     rows = [e for e in entries if e.paper]
     if not rows:
         return
     L.append("## Beside the paper's Table 6 (trapped rate, 100 agents per cell in the paper)")
     L.append("")
-    L.append("| ours | paper row | " + " | ".join(f"{w} ours | {w} paper" for w in PAPER_TABLE6_WORLDS) + " |")
-    L.append("|---|---|" + "---|---|" * len(PAPER_TABLE6_WORLDS))
+    L.append("| ours | paper row | protocol | " + " | ".join(f"{w} ours | {w} paper" for w in PAPER_TABLE6_WORLDS) + " |")
+    L.append("|---|---|---|" + "---|---|" * len(PAPER_TABLE6_WORLDS))
+    matching = 0
     for e in rows:
         paper = PAPER_TABLE6.get(e.paper)
+        follows, why = _follows_table6_protocol(e, by)
+        matching += follows
+        protocol = "the paper's" if follows else f"**not the paper's** ({why})"
         cells = []
         for i, w in enumerate(PAPER_TABLE6_WORLDS):
             iv = _rate(by.get((e.label, w), []), "trapped")
@@ -204,10 +315,17 @@ def _paper_table6(L: list[str], entries: list[Entry], by: Any) -> None:
                 piv = wilson(round(paper[i] * PAPER_TABLE6_N / 100), PAPER_TABLE6_N)
                 theirs = f"{paper[i]}% [{100 * piv.lo:.0f}, {100 * piv.hi:.0f}]"
             cells += [ours, theirs]
-        L.append(f"| {e.label} | {e.paper if paper else e.paper + ' (not in Table 6)'} | " + " | ".join(cells) + " |")
+        L.append(f"| {e.label} | {e.paper if paper else e.paper + ' (not in Table 6)'} | {protocol} | " +
+                 " | ".join(cells) + " |")
     L.append("")
     L.append("The paper's intervals are Wilson intervals computed here from its percentages and n = 100. "
-             "Non-overlapping intervals mean the two results disagree beyond sampling noise.")
+             "The paper's protocol: 100 independently trained agents per world with the Table 4 settings.")
+    if matching:
+        L.append("For rows that follow it, non-overlapping intervals mean the two results disagree beyond "
+                 "sampling noise.")
+    if matching < len(rows):
+        L.append("Rows that do not follow it (fewer agents, shorter training) are shown for orientation only: "
+                 "a difference there says nothing about the paper.")
     L.append("")
 
 
@@ -226,33 +344,55 @@ def _rate_figure(L: list[str], labels: list[str], worlds: list[str], by: Any, fi
     L.append("")
 
 
-def _metric(vals: list[float], stat: str) -> str:
+def _metric(vals: list[float], stat: str, seconds: bool = False) -> str:
+    """``value [lo, hi]`` where the interval informs; the bare value (with n) where it cannot.
+
+    n = 1 or values all equal (one batch timing shared by a batch's agents): no interval. An IQM
+    of fewer than :data:`MIN_IQM_N` values: "—" (it would only repeat the middle values).
+    """
     a = [v for v in vals if v is not None and math.isfinite(v)]
     if not a:
         return "—"
+    if stat == "iqm" and len(a) < MIN_IQM_N:
+        return "—"
+    fmt = format_seconds if seconds else (lambda x: f"{x:.3f}" if abs(x) < 10 else f"{x:.1f}")
+    if len(a) == 1 or max(a) == min(a):
+        return f"{fmt(a[0])} (n={len(a)}{', all equal' if len(a) > 1 else ''})"
     iv = bootstrap_ci(a, stat)
-    digits = 3 if abs(iv.value) < 10 else 1
-    return iv.fmt(1, digits)
+    return f"{fmt(iv.value)} [{fmt(iv.lo)}, {fmt(iv.hi)}]"
 
 
 def _metric_tables(L: list[str], labels: list[str], worlds: list[str], by: Any) -> None:
     L.append("## Path quality and time (runs that reached the goal)")
     L.append("")
     L.append("| planner / agent | world | reached | length (m), mean | optimality ratio, mean | "
-             "optimality ratio, IQM | time (s), mean | time (s), IQM |")
-    L.append("|---|---|---|---|---|---|---|---|")
+             "optimality ratio, IQM | solve time, mean | solve time, IQM | setup time, mean |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+    none_reached = []
     for lab in labels:
         for w in worlds:
-            ok = [r for r in _ok(by.get((lab, w), [])) if r["outcome"] == "reached"]
             if not by.get((lab, w)):
                 continue
+            ok = [r for r in _ok(by.get((lab, w), [])) if r["outcome"] == "reached"]
+            if not ok:
+                none_reached.append(f"{lab} on {w}")
+                continue
+            times = [split_time(r["time_s"], r.get("stats")) for r in ok if r["time_s"] is not None]
+            solve, setup = [t[1] for t in times], [t[0] for t in times]
             L.append(f"| {lab} | {w} | {len(ok)} | {_metric([r['length_m'] for r in ok], 'mean')} | "
                      f"{_metric([r['optimality_ratio'] for r in ok], 'mean')} | "
                      f"{_metric([r['optimality_ratio'] for r in ok], 'iqm')} | "
-                     f"{_metric([r['time_s'] for r in ok], 'mean')} | {_metric([r['time_s'] for r in ok], 'iqm')} |")
+                     f"{_metric(solve, 'mean', True)} | {_metric(solve, 'iqm', True)} | "
+                     f"{_metric(setup, 'mean', True) if any(setup) else 'not separate'} |")
     L.append("")
     L.append("Optimality ratio = path length / the A* optimum on the 8-connected grid; continuous planners "
-             "that cut across cells can score below 1.")
+             "that cut across cells can score below 1. Solve time: the search (for an agent, the greedy "
+             "rollout); setup time: building the world's collision geometry, which a process pays once per "
+             "world and the harness takes out of the timed runs with an untimed warm-up call, so it is small "
+             "here while `trapbench plan` (one cold call) shows it in full. Intervals: bootstrap 95 %, "
+             f"absent where n = 1 or all values are equal; IQM shown from n = {MIN_IQM_N}.")
+    if none_reached:
+        L.append(f"Left out (no run reached the goal, so there is no path to measure): {', '.join(none_reached)}.")
     L.append("")
 
 
@@ -260,7 +400,7 @@ def _training_tables(L: list[str], store: Store, agents: list[Entry], worlds: li
     L.append("## Training")
     L.append("")
     L.append("| agent | world | agents | found the goal in training | training episodes at the goal | converged | "
-             "episodes to converge, mean | IQM | env steps, mean | train wall s / agent |")
+             "episodes to converge, mean | IQM | env steps, mean | train wall time / agent |")
     L.append("|---|---|---|---|---|---|---|---|---|---|")
     for e in agents:
         for w in worlds:
@@ -276,7 +416,7 @@ def _training_tables(L: list[str], store: Store, agents: list[Entry], worlds: li
                      f"{_pct(wilson(len(conv), len(ok)))} | "
                      f"{_metric(conv, 'mean')} | {_metric(conv, 'iqm')} | "
                      f"{_metric([r['env_steps'] for r in ok], 'mean')} | "
-                     f"{_metric([r['train_wall_s'] for r in ok], 'mean')} |")
+                     f"{_metric([r['train_wall_s'] for r in ok], 'mean', True)} |")
     L.append("")
     L.append("Found the goal in training: agents with at least one training episode that ended at the goal "
              "(exploration included); an agent that never found it cannot have learned to reach it. "
@@ -374,8 +514,16 @@ def _curve_figures(L: list[str], store: Store, agents: list[Entry], worlds: list
         p1 = figures.learning_curves(ret, fig_dir / f"curve_return_{_slug(w)}.png", ylabel="episode return",
                                      title=f"{w}: episode return")
         p2 = figures.learning_curves(suc, fig_dir / f"curve_success_{_slug(w)}.png",
-                                     ylabel="success (moving average, 20 episodes)", title=f"{w}: success", smooth=20)
+                                     ylabel="success (moving average, 20 episodes)", title=f"{w}: success", smooth=20,
+                                     ylim=(-0.02, 1.02))
         L.append(f"![{w} return]({_rel(p1, base)}) ![{w} success]({_rel(p2, base)})")
+        L.append("")
+    if any_fig:
+        L.append("Episode return: the sum of an episode's step rewards under the row's reward model. With a "
+                 "cumulative reward every step pays (the literal reading pays R(s') on each step), so the "
+                 "return grows with the steps spent in well-paid cells and can climb while success stays at 0: "
+                 "a rising return is not learning to reach the goal. Success: the share of training episodes "
+                 "that ended at the goal (axis fixed to 0–1).")
         L.append("")
 
 

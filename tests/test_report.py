@@ -114,6 +114,19 @@ def test_report_has_every_section_and_figure(tmp_path: Path) -> None:
         assert (tmp_path / "reports" / "rep_figures" / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"rep_figures/{f}" in text
     assert eval_plugin is not None
+    # the scale first; the Table 6 rows labelled as not following the paper's protocol
+    assert text.index("**Scale**") < text.index("## Reached rate")
+    assert "walk 4 seeds" in text and "toy traditional 8 agents × 40 episodes" in text and "A small-scale run" in text
+    assert "**not the paper's** (not run on every one of env1, env2, env3, env4, 40 training episodes" in text
+    assert "for orientation only" in text and "disagree beyond sampling noise" not in text
+    # no information-free intervals or zero times: n = 1 and all-equal values print bare, IQM needs n >= 4
+    import re
+
+    assert not re.search(r"(\d[\d.]*) \[\1, \1\]", text) and "0.000" not in text
+    quality = text.split("## Path quality")[1].split("\n## ")[0]
+    line_row = next(r for r in quality.splitlines() if r.startswith("| line | evaltest-open |"))
+    assert "(n=1)" in line_row and "| — |" in line_row
+    assert "solve time, mean" in text and "setup time, mean" in text
 
 
 def test_efficiency_is_not_measurable_when_no_agent_converged(tmp_path: Path) -> None:
