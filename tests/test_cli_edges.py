@@ -182,3 +182,10 @@ def test_map_export_carries_the_attribution_beside_it(capsys, tmp_path) -> None:
     text = attribution_path(written).read_text(encoding="utf-8")
     assert "© OpenStreetMap contributors (ODbL)" in text and text.startswith("osm.map:")
     assert (read_map(written) == world.occ).all()  # the map itself stays a plain MovingAI map
+
+
+def test_reward_summary_says_when_free_cells_pay_more_than_the_goal(capsys) -> None:
+    code, out, _ = run(capsys, "worlds", "reward", "fig13", "--model", "cumulative", "--rs", "hard")
+    assert code == 0 and "free cells pay up to 1.125, more than the goal's 1" in out
+    code, out, _ = run(capsys, "worlds", "reward", "fig13", "--model", "traditional")
+    assert code == 0 and "note:" not in out

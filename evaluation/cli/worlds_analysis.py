@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -222,9 +223,27 @@ def cmd_reward(args: argparse.Namespace) -> int:
     free = ~world.occ
     console.print(f"{world.name}: {cfg.model} reward ({cfg.reading}, rs={cfg.rs}): free cells from "
                   f"{values[free].min():.4g} to {values[free].max():.4g}; goal {values[world.goal]:.4g}", markup=False)
+    note = reward_caption(world, values, cfg)
+    if note:
+        console.print(f"note: {note}", markup=False)
     if args.output is not None:
         console.print(f"wrote {args.output}", markup=False)
     return 0
+
+
+def reward_caption(world: World, values: np.ndarray, cfg: RewardConfig) -> str | None:
+    """What the map shows that a reader would not expect: free cells that pay more than the goal."""
+    free = ~world.occ & np.isfinite(values)
+    free[world.goal] = False
+    if not free.any() or cfg.reading == "potential":
+        return None
+    best, goal = float(values[free].max()), float(values[world.goal])
+    if best <= goal:
+        return None
+    return (f"free cells pay up to {best:.4g}, more than the goal's {goal:.4g}: eq. (8) C/(d·D) beside the goal "
+            f"exceeds R_reach, so the reward itself can make an agent hover (docs/rewards.md)"
+            + ("; RS keeps a pocket bright wherever its region's exit toward the goal is connected" if cfg.rs != "none"
+               else ""))
 
 
 def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path) -> None:
@@ -245,5 +264,9 @@ def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path)
     ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=13, markeredgecolor="w")
     extra = f", rs={cfg.rs} (N={cfg.region}, λ={cfg.parts})" if cfg.rs != "none" else ""
     ax.set_title(f"{world.name}: {cfg.model} reward, {cfg.reading}{extra}; C={cfg.C:g}, l={cfg.l}", fontsize=10)
+    caption = reward_caption(world, values, cfg)
+    if caption:
+        fig.text(0.02, 0.01, textwrap.fill(caption, 110), fontsize=8, va="bottom")
+        fig.subplots_adjust(bottom=0.14)
     _save(fig, path)
     plt.close(fig)
