@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from worldgen.style import draw_endpoints  # noqa: E402
 from worldgen.world import World  # noqa: E402
 
 from .stats import Interval, mean_std_band  # noqa: E402
@@ -101,7 +102,8 @@ def _moving_average(a: np.ndarray, k: int) -> np.ndarray:
 
 def trajectories(world: World, trajs: dict[str, Sequence[np.ndarray]], path: str | os.PathLike[str], *,
                  title: str = "") -> Path:
-    """Each label's trajectories (metres, continuous frame) over the world's grid; start ○, goal ★."""
+    """Each label's trajectories (metres, continuous frame) over the world's grid; start and goal in the
+    shared style (:mod:`worldgen.style`: red disc, blue star, never clipped)."""
     h, w = world.shape
     cs = world.cell_size
     fig, ax = plt.subplots(figsize=(5.2, 5.2 * h / w if w else 5.2))
@@ -116,8 +118,7 @@ def trajectories(world: World, trajs: dict[str, Sequence[np.ndarray]], path: str
             ax.plot(t[-1, 0], t[-1, 1], marker="x", color=c, ms=5)
     sx, sy = world.cell_to_xy(world.start)
     gx, gy = world.cell_to_xy(world.goal)
-    ax.plot(sx, sy, "o", color="tab:green", ms=8, mec="k", label="start")
-    ax.plot(gx, gy, "*", color="gold", ms=13, mec="k", label="goal")
+    draw_endpoints(ax, (sx, sy), (gx, gy), 8)
     ax.set_xlim(0, w * cs)
     ax.set_ylim(h * cs, 0)
     ax.set_xlabel("x (m)")

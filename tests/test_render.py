@@ -132,3 +132,41 @@ def test_bad_render_input() -> None:
         render_world(w, paths=[[(1, 1)]], labels=["a", "b"])
     with pytest.raises(ParameterError):
         render_world(w, paths=[np.zeros((3, 3))])
+
+
+def test_endpoint_markers_are_never_clipped() -> None:
+    """On a small scale the start/goal discs are wider than a cell: an edge cell pads the map, whole disc shown."""
+    import numpy as np
+
+    from worldgen.render import MARGIN, render_world
+    from worldgen.style import GOAL, START
+    from worldgen.world import World
+
+    occ = np.zeros((200, 200), dtype=bool)
+    w = World(occ=occ, start=(100, 0), goal=(199, 199), cell_size=1.0, altitude=20.0, name="edge", seed=0)
+    img = render_world(w, scale=1, legend=False)
+    pad = (img.shape[0] - 200) // 2
+    assert pad > 0 and img.shape == (200 + 2 * pad, 200 + 2 * pad, 3)
+    assert tuple(img[0, 0]) == MARGIN
+    # the start disc extends left of the map into the margin: its colour is there, left of column 0
+    left = img[pad + 100, :pad]
+    assert (left == START).all(axis=1).any()
+    assert (img[pad + 199, pad + 199] == GOAL).all()
+    inner = World(occ=occ, start=(100, 100), goal=(150, 150), cell_size=1.0, altitude=20.0, name="in", seed=0)
+    assert render_world(inner, scale=1, legend=False).shape == (200, 200, 3)  # no marker near an edge: no margin
+
+
+def test_legend_names_start_and_goal() -> None:
+    import numpy as np
+
+    from worldgen.render import render_world
+    from worldgen.generators import fig13
+
+    w = fig13()
+    plain = render_world(w, paths=[[w.start, w.goal]], scale=10, legend=False)
+    with_legend = render_world(w, paths=[[w.start, w.goal]], scale=10)
+    assert with_legend.shape[0] > plain.shape[0]
+    footer = with_legend[plain.shape[0]:]
+    from worldgen.style import GOAL, START
+
+    assert (footer == START).all(axis=2).any() and (footer == GOAL).all(axis=2).any()

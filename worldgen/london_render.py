@@ -10,7 +10,7 @@ All pictures are drawn headlessly (matplotlib's Agg backend, or OpenCV via
   via the toolkit's renderer.
 - :func:`render_side_by_side`: the paper's Figs. 7–8 as one picture: left the grid with the
   planned path as blue cells (Fig. 7: black obstacles, white free, blue path), right the 3D scene
-  with the same path at the flight altitude (Fig. 8). Start red, goal green in both.
+  with the same path at the flight altitude (Fig. 8). Start red, goal blue in both (worldgen.style).
 """
 from __future__ import annotations
 
@@ -22,13 +22,14 @@ import numpy as np
 from .errors import ParameterError
 from .london import ATTRIBUTION, Block, block_of
 from .scene3d import _parts, triangulate
+from .style import GOAL, GOAL_MARKER, START, START_MARKER, draw_endpoints, endpoint_handles, mpl
 from .world import World
 
 TALL = (0.45, 0.22, 0.22)
 LOW = (0.80, 0.80, 0.78)
 PATH_BLUE = (0.10, 0.35, 1.0)
-START_RED = (0.86, 0.0, 0.0)
-GOAL_GREEN = (0.0, 0.65, 0.0)
+START_RED = mpl(START)   # the shared style (worldgen.style): red start, blue goal in every figure
+GOAL_BLUE = mpl(GOAL)
 
 
 def _mpl():
@@ -93,10 +94,11 @@ def _draw_3d(ax: Any, block: Block, path_cells: np.ndarray | None, elev: float, 
     if segs:
         ax.add_collection3d(Line3DCollection(segs, colors=[(0.9, 0.1, 0.1)], linewidths=0.6))
     w = block.world
-    for cell, colour in ((w.start, START_RED), (w.goal, GOAL_GREEN)):
+    for cell, colour, marker, size in ((w.start, START_RED, START_MARKER, 40), (w.goal, GOAL_BLUE, GOAL_MARKER, 90)):
         e = block.frame_to_enu(np.array([w.cell_to_xy(cell)]))[0]
         ax.plot([e[0], e[0]], [e[1], e[1]], [0, alt], color=colour, linewidth=1.0)
-        ax.scatter([e[0]], [e[1]], [alt], color=colour, s=30, depthshade=False)
+        ax.scatter([e[0]], [e[1]], [alt], color=colour, marker=marker, s=size, edgecolors="white",
+                   depthshade=False)
     if path_cells is not None:
         xy = (path_cells[:, ::-1] + 0.5) * w.cell_size
         e = block.frame_to_enu(xy)
@@ -139,6 +141,7 @@ def render_3d(world: World, path: str | Path, path_cells: Sequence[tuple[int, in
     ax = fig.add_subplot(111, projection="3d")
     _draw_3d(ax, block, cells, elev, azim)
     ax.set_title(_title(block), fontsize=9)
+    ax.legend(handles=endpoint_handles(7), loc="upper left", fontsize=8, framealpha=0.9)
     _attribute(fig, block)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -173,11 +176,8 @@ def render_side_by_side(world: World, path_png: str | Path,
     img = np.where(world.occ[..., None], 0.0, 1.0) * np.ones(3)
     if cells is not None:
         img[cells[:, 0], cells[:, 1]] = PATH_BLUE
-    img[world.start] = START_RED
-    img[world.goal] = GOAL_GREEN
     ax2.imshow(img, interpolation="nearest", extent=(0, w, h, 0))
-    for cell, colour, label in ((world.start, START_RED, "start"), (world.goal, GOAL_GREEN, "goal")):
-        ax2.plot(cell[1] + 0.5, cell[0] + 0.5, "o", color=colour, markersize=7, markeredgecolor="k", label=label)
+    draw_endpoints(ax2, (world.start[1] + 0.5, world.start[0] + 0.5), (world.goal[1] + 0.5, world.goal[0] + 0.5), 7)
     if cells is not None:
         ax2.plot([], [], "s", color=PATH_BLUE, label=f"path ({len(cells)} cells)")
     ax2.legend(loc="upper right", fontsize=8, framealpha=0.9)

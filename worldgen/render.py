@@ -1,7 +1,10 @@
 """Render a world, optionally with paths, to an RGB image / PNG in the paper's colours.
 
-Black obstacles, white free cells, red start, blue goal; paths in yellow, blue, then other
-distinct colours; green where two or more paths share cells (paper Fig. 13). Cell paths are
+Black obstacles, white free cells, red start, blue goal (:mod:`worldgen.style`, shared by every
+figure); paths in yellow, blue, then other distinct colours; green where two or more paths share
+cells (paper Fig. 13). The legend names start and goal beside the paths. On small scales start
+and goal are discs wider than a cell; when one would cross the map's edge the map gets a light
+grey margin of the disc's radius, so no marker is ever clipped. Cell paths are
 ``(row, col)`` integer sequences; continuous trajectories are ``(K, 2)`` float arrays of
 ``(x, y)`` metres in the continuous frame (DESIGN.md) and are drawn as polylines.
 
@@ -27,14 +30,13 @@ import cv2
 import numpy as np
 
 from .errors import ParameterError
+from .style import GOAL, GOAL_LABEL, RGB, START, START_LABEL
 from .world import World
-
-RGB = tuple[int, int, int]
 
 FREE: RGB = (255, 255, 255)
 OBSTACLE: RGB = (0, 0, 0)
-START: RGB = (220, 0, 0)
-GOAL: RGB = (0, 60, 230)
+#: Margin colour around a map padded so that an end-point marker on its edge is not clipped.
+MARGIN: RGB = (235, 235, 235)
 OVERLAP: RGB = (0, 170, 0)
 GRID: RGB = (200, 200, 200)
 GRID_ON_OBSTACLE: RGB = (70, 70, 70)
@@ -174,18 +176,27 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
             lines[:, ::s] = True
             img[lines & cell_px] = GRID
 
-    # Start and goal: the whole cell on readable scales, a disc on small ones.
-    for cell, colour, text in ((world.start, START, "SP"), (world.goal, GOAL, "EP")):
-        r, c = cell
-        if s >= 6:
+    # Start and goal: the whole cell on readable scales, a disc on small ones (padded, never clipped).
+    ends = ((world.start, START, "SP"), (world.goal, GOAL, "EP"))
+    if s >= 6:
+        for (r, c), colour, text in ends:
             img[r * s + 1:(r + 1) * s, c * s + 1:(c + 1) * s] = colour
             if s >= 20:
                 fs = s / 60.0
                 (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, fs, 1)
                 _put(img, text, (c * s + (s - tw) // 2, r * s + (s + th) // 2), fs, (255, 255, 255))
-        else:
-            radius = max(3, thick * 2, int(round(max(H, W) / 120)))
-            cv2.circle(img, (c * s + s // 2, r * s + s // 2), radius, colour, -1, cv2.LINE_AA)
+    else:
+        radius = max(3, thick * 2, int(round(max(H, W) / 120)))
+        centres = [(c * s + s // 2, r * s + s // 2) for (r, c), _, _ in ends]
+        pad = radius + 1 if any(x < radius or y < radius or x + radius >= W or y + radius >= H
+                                for x, y in centres) else 0
+        if pad:
+            img = np.ascontiguousarray(np.pad(img, ((pad, pad), (pad, pad), (0, 0)), mode="constant"))
+            img[:pad], img[-pad:], img[:, :pad], img[:, -pad:] = MARGIN, MARGIN, MARGIN, MARGIN
+            H, W = img.shape[:2]
+        for (x, y), (_, colour, _) in zip(centres, ends):
+            cv2.circle(img, (x + pad, y + pad), radius, colour, -1, cv2.LINE_AA)
+            cv2.circle(img, (x + pad, y + pad), radius, (255, 255, 255), 1, cv2.LINE_AA)
 
     # Title strip and footer (legend, attribution).
     fs = _font_scale(W)
@@ -201,7 +212,8 @@ def render_world(world: World, path: str | os.PathLike[str] | None = None,
         entries: list[tuple[RGB, str]] = []
         if show_legend:
             names = list(labels) if labels is not None else [f"path {i + 1}" for i in range(len(paths))]
-            entries = [(PATH_COLOURS[i % len(PATH_COLOURS)], n) for i, n in enumerate(names)]
+            entries = [(START, START_LABEL), (GOAL, GOAL_LABEL)]
+            entries += [(PATH_COLOURS[i % len(PATH_COLOURS)], n) for i, n in enumerate(names)]
             if len(paths) > 1:
                 entries.append((OVERLAP, "overlap"))
         rows: list[list[tuple[RGB, str]]] = [[]]

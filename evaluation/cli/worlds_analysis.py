@@ -21,6 +21,7 @@ from learned.rewards import RewardConfig, build_grid_reward
 from worldgen.errors import ParameterError
 from worldgen.registry import resolve
 from worldgen.segmentation import Segmentation, SegmentationParams, segment
+from worldgen.style import draw_endpoints, endpoint_handles
 from worldgen.world import World
 
 from .outputs import check_output_file
@@ -168,8 +169,7 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
         p = np.array(pts)
         ax.plot(p[:, 0], p[:, 1], "-o", color=(0.0, 0.6, 0.1), linewidth=2 if small else 1, markersize=4 if small else 1.5)
     ms = 10 if small else 6
-    ax.plot(sc + 0.5, sr + 0.5, "o", color=(0.86, 0, 0), markersize=ms, markeredgecolor="k")
-    ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=ms + 4, markeredgecolor="k")
+    draw_endpoints(ax, (sc + 0.5, sr + 0.5), (gc + 0.5, gr + 0.5), ms, label=False)
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)
     ax.set_title(f"{world.name}: N={seg.params.region}, λ={seg.params.parts}, {seg.num_regions} regions, "
@@ -177,8 +177,7 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
     handles = [Patch(facecolor=(0.95, 0.55, 0.5), edgecolor=(0.8, 0.1, 0.1), hatch="///", label="multiplier 0"),
                Line2D([], [], color=(0.15, 0.3, 0.8), label="region borders (shared)"),
                Patch(facecolor=0.45 * colours[0] + 0.55, label="border parts (colour = node)"),
-               Line2D([], [], marker="o", color=(0.86, 0, 0), linestyle="", label="start"),
-               Line2D([], [], marker="*", color=(0, 0.24, 0.9), linestyle="", markersize=10, label="goal")]
+               *endpoint_handles()]
     if route and rt:
         handles.append(Line2D([], [], color=(0.0, 0.6, 0.1), marker="o", label="border-part route"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=3, fontsize=8, frameon=False)
@@ -260,8 +259,9 @@ def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path)
     im = ax.imshow(data, extent=(0, W, H, 0), cmap=cmap, interpolation="nearest")
     fig.colorbar(im, ax=ax, label="potential Φ(s)" if cfg.reading == "potential" else "reward of arriving R(s')")
     (sr, sc), (gr, gc) = world.start, world.goal
-    ax.plot(sc + 0.5, sr + 0.5, "o", color=(0.86, 0, 0), markersize=9, markeredgecolor="w")
-    ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=13, markeredgecolor="w")
+    draw_endpoints(ax, (sc + 0.5, sr + 0.5), (gc + 0.5, gr + 0.5), 9)
+    ax.legend(handles=endpoint_handles(), loc="upper left", bbox_to_anchor=(0.0, -0.06), ncol=2, fontsize=8,
+              frameon=False)
     extra = f", rs={cfg.rs} (N={cfg.region}, λ={cfg.parts})" if cfg.rs != "none" else ""
     ax.set_title(f"{world.name}: {cfg.model} reward, {cfg.reading}{extra}; C={cfg.C:g}, l={cfg.l}", fontsize=10)
     caption = reward_caption(world, values, cfg)
