@@ -9,7 +9,7 @@ All pictures are drawn headlessly (matplotlib's Agg backend, or OpenCV via
 - :func:`render_cut`: the occupancy grid in the paper's colours (black obstacles, white free),
   via the toolkit's renderer.
 - :func:`render_side_by_side`: the paper's Figs. 7–8 as one picture: left the grid with the
-  planned path as blue cells (Fig. 7: black obstacles, white free, blue path), right the 3D scene
+  planned path as yellow cells (Fig. 7 draws it blue; here the first path colour of every figure), right the 3D scene
   with the same path at the flight altitude (Fig. 8). Start red, goal blue in both (worldgen.style).
 """
 from __future__ import annotations
@@ -22,12 +22,12 @@ import numpy as np
 from .errors import ParameterError
 from .london import ATTRIBUTION, Block, block_of
 from .scene3d import _parts, triangulate
-from .style import GOAL, GOAL_MARKER, START, START_MARKER, draw_endpoints, endpoint_handles, mpl
+from .style import GOAL, GOAL_MARKER, PATH_COLOURS, START, START_MARKER, draw_endpoints, endpoint_handles, mpl
 from .world import World
 
 TALL = (0.45, 0.22, 0.22)
 LOW = (0.80, 0.80, 0.78)
-PATH_BLUE = (0.10, 0.35, 1.0)
+PATH_COLOUR = mpl(PATH_COLOURS[0])  # the first path colour of every figure (yellow)
 START_RED = mpl(START)   # the shared style (worldgen.style): red start, blue goal in every figure
 GOAL_BLUE = mpl(GOAL)
 
@@ -103,7 +103,7 @@ def _draw_3d(ax: Any, block: Block, path_cells: np.ndarray | None, elev: float, 
         xy = (path_cells[:, ::-1] + 0.5) * w.cell_size
         e = block.frame_to_enu(xy)
         ax.plot(e[:, 0], e[:, 1], np.full(len(e), alt), color="white", linewidth=4.0)
-        ax.plot(e[:, 0], e[:, 1], np.full(len(e), alt), color=PATH_BLUE, linewidth=2.0)
+        ax.plot(e[:, 0], e[:, 1], np.full(len(e), alt), color=PATH_COLOUR, linewidth=2.0)
     x0, n0 = block.origin
     wm, hm = w.extent_m
     zmax = max(float(block.heights.max()) if len(block.heights) else alt, alt) * 1.05
@@ -165,7 +165,7 @@ def render_cut(world: World, path: str | Path, paths: Sequence[Any] = (), **kwar
 def render_side_by_side(world: World, path_png: str | Path,
                         path_cells: Sequence[tuple[int, int]] | np.ndarray | None = None, *,
                         elev: float = 50.0, azim: float = -70.0, dpi: int = 130) -> Path:
-    """Figs. 7–8 of the paper side by side: the grid with the path (blue cells) and the 3D scene
+    """Figs. 7–8 of the paper side by side: the grid with the path (yellow cells) and the 3D scene
     with the same path flown at the altitude. ``path_cells`` is a (row, col) cell path, e.g. A*'s."""
     plt = _mpl()
     block = block_of(world)
@@ -175,11 +175,11 @@ def render_side_by_side(world: World, path_png: str | Path,
     h, w = world.shape
     img = np.where(world.occ[..., None], 0.0, 1.0) * np.ones(3)
     if cells is not None:
-        img[cells[:, 0], cells[:, 1]] = PATH_BLUE
+        img[cells[:, 0], cells[:, 1]] = PATH_COLOUR
     ax2.imshow(img, interpolation="nearest", extent=(0, w, h, 0))
     draw_endpoints(ax2, (world.start[1] + 0.5, world.start[0] + 0.5), (world.goal[1] + 0.5, world.goal[0] + 0.5), 7)
     if cells is not None:
-        ax2.plot([], [], "s", color=PATH_BLUE, label=f"path ({len(cells)} cells)")
+        ax2.plot([], [], "s", color=PATH_COLOUR, label=f"path ({len(cells)} cells)")
     ax2.legend(loc="upper right", fontsize=8, framealpha=0.9)
     ax2.set_title(f"grid at {world.altitude:g} m: {h}x{w} cells of {world.cell_size:g} m "
                   "(black obstacle, white free)", fontsize=9)

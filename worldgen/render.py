@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from .errors import ParameterError
-from .style import GOAL, GOAL_LABEL, RGB, START, START_LABEL
+from .style import GOAL, GOAL_LABEL, PATH_COLOURS, RGB, START, START_LABEL
 from .world import World
 
 FREE: RGB = (255, 255, 255)
@@ -40,10 +40,6 @@ MARGIN: RGB = (235, 235, 235)
 OVERLAP: RGB = (0, 170, 0)
 GRID: RGB = (200, 200, 200)
 GRID_ON_OBSTACLE: RGB = (70, 70, 70)
-#: Path colours in order: yellow, light blue, then other distinct colours (cycled).
-PATH_COLOURS: tuple[RGB, ...] = (
-    (255, 200, 0), (60, 160, 255), (200, 0, 200), (255, 110, 0), (0, 170, 170), (140, 80, 20), (120, 60, 220),
-)
 MAX_SCALE = 32
 TARGET_PX = 768
 

@@ -20,6 +20,10 @@ GOAL_LABEL = "goal"
 START_MARKER = "o"
 GOAL_MARKER = "*"
 GOAL_SIZE_FACTOR = 1.5
+#: Path colours in order: yellow, light blue, then other distinct colours (cycled).
+PATH_COLOURS: tuple[RGB, ...] = (
+    (255, 200, 0), (60, 160, 255), (200, 0, 200), (255, 110, 0), (0, 170, 170), (140, 80, 20), (120, 60, 220),
+)
 #: Edge colour of the markers (white: visible on black obstacles and on light free cells alike).
 EDGE = "white"
 
