@@ -174,7 +174,7 @@ class Experiment:
 
 @functools.lru_cache(maxsize=None)
 def _resolved_cached(algo: str, params_json: str) -> dict[str, Any] | None:
-    from .harness import NotAvailableError, _backend
+    from .registries import NotAvailableError, _backend
 
     try:
         backend = _backend(algo)
@@ -392,7 +392,8 @@ def validate(exp: Experiment) -> Experiment:
 
     Raises the toolkit's own errors naming the entry and the problem. Fills ``exp.world_hashes``.
     """
-    from . import harness  # harness imports the planners and trainers; keep parsing light
+    from .registries import NotAvailableError, check_entry  # they import planners and trainers: keep parsing light
+    from .world_context import world_context
 
     import_plugins(exp.plugins)
     kept: list[Entry] = []
@@ -400,8 +401,8 @@ def validate(exp: Experiment) -> Experiment:
     for e in exp.entries:
         where = f"{exp.path or exp.name}: [[{e.kind}]] {e.label!r}"
         try:
-            harness.check_entry(e)
-        except harness.NotAvailableError as exc:
+            check_entry(e)
+        except NotAvailableError as exc:
             if e.optional:
                 exp.skipped.append(f"{e.label}: skipped, {exc}")
                 continue
@@ -419,7 +420,7 @@ def validate(exp: Experiment) -> Experiment:
         raise ParameterError(f"{exp.path or exp.name}: nothing to run ({'; '.join(exp.skipped)})")
     for w in exp.all_worlds():
         try:
-            exp.world_hashes[w] = harness.world_context(w).world.content_hash()
+            exp.world_hashes[w] = world_context(w).world.content_hash()
         except TrapbenchError as exc:
             raise type(exc)(f"{exp.path or exp.name}: world {w!r}: {exc}") if not isinstance(exc, FileFormatError) \
                 else exc from None

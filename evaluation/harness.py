@@ -23,376 +23,39 @@ Learned cells (world, agent configuration, seeds) train their agents in one batc
 *learned backend* (see :func:`register_backend`), then score each agent's greedy rollout like any
 planner, with the training metrics (episodes, environment steps, wall time, episodes to
 converge) and the learning curve beside it.
+
+The jobs live in their own modules, all re-exported here: the registries
+(:mod:`evaluation.registries`), the world context (:mod:`evaluation.world_context`), scoring and
+trap diagnosis (:mod:`evaluation.scoring`), the learned-backend types
+(:mod:`evaluation.learned_types`); this module runs cells.
 """
 from __future__ import annotations
 
-import functools
-import importlib
-import math
 import os
 import sys
 import time
 import traceback
-from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any
 
 import numpy as np
 
-from worldgen.errors import ParameterError, TrapbenchError, UnknownNameError
-from worldgen.grid import is_valid_path
-from worldgen.planning import Budget, Outcome, Planner, PlanResult, trajectory_length
-from worldgen.registry import load_world
-from worldgen.world import World
-
-from .experiment import Cell, Entry
-
-#: Spacing (in cells) of the points at which the harness tests a continuous trajectory's segments.
-SAMPLE_STEP = 0.05
-#: Steps without cost-to-go gain after which a stopped-short trajectory is diagnosed as stalled.
-STALL_WINDOW = 50
-
-
-class NotAvailableError(UnknownNameError):
-    """A planner or agent named by an experiment does not exist (yet) in this installation."""
-
-
-# --------------------------------------------------------------------------------------------
-# worlds
-
-
-@dataclass(frozen=True)
-class WorldContext:
-    """A world with what scoring needs: its geodesic cost-to-go field and the A* optimum (metres)."""
-
-    spec: str
-    world: World
-    field: np.ndarray      # cost-to-go to the goal in cell units (inf where unreachable)
-    optimum_m: float       # A* optimal length start→goal in metres (inf if unreachable)
-
-
-@functools.lru_cache(maxsize=32)
-def world_context(spec: str) -> WorldContext:
-    """Load a world by name and compute its cost-to-go field once per process."""
-    world = load_world(spec)
-    fld = _distance_field(world.occ, world.goal)
-    return WorldContext(spec, world, fld, float(fld[world.start]) * world.cell_size)
-
-
-def _distance_field(occ: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
-    try:
-        from baselines.astar import distance_field  # numba Dijkstra, fastest
-    except ImportError:
-        from worldgen.distance import distance_field
-    return np.asarray(distance_field(occ, goal), dtype=float)
-
-
-# --------------------------------------------------------------------------------------------
-# planners
-
-PlannerFactory = Callable[[dict[str, Any]], Planner]
-_EXTRA_PLANNERS: dict[str, PlannerFactory] = {}
-
-
-def register_planner(name: str, factory: PlannerFactory) -> None:
-    """Make a planner available to experiments under ``name`` (for plugins; the registry comes first)."""
-    _EXTRA_PLANNERS[name] = factory
-
-
-def _registry() -> Any | None:
-    try:
-        return importlib.import_module("evaluation.planner_registry")
-    except ModuleNotFoundError as exc:
-        if exc.name == "evaluation.planner_registry":
-            return None
-        raise
-
-
-def available_planners() -> list[str]:
-    """Every planner name an experiment can use here."""
-    names = set(_EXTRA_PLANNERS)
-    reg = _registry()
-    if reg is not None:
-        names.update(reg.planner_names())
-    else:
-        try:
-            import baselines.astar  # noqa: F401
-            names.add("astar")
-        except ImportError:
-            pass
-    return sorted(names)
-
-
-def make_planner(name: str, params: dict[str, Any]) -> Planner:
-    """Build a planner by registry name (or ``module:factory``) with validated parameters."""
-    if name in _EXTRA_PLANNERS:
-        return _EXTRA_PLANNERS[name](dict(params))
-    if ":" in name:
-        mod, _, attr = name.partition(":")
-        try:
-            factory = getattr(importlib.import_module(mod), attr)
-        except (ImportError, AttributeError) as exc:
-            raise NotAvailableError(f"planner {name!r} cannot be imported: {exc}") from None
-        return factory(dict(params))
-    reg = _registry()
-    if reg is not None:
-        if name not in reg.planner_names():
-            raise NotAvailableError(f"planner {name!r} is not available; available: {', '.join(available_planners())}")
-        return reg.make_planner(name, {k: _param_str(v) for k, v in params.items()})
-    if name == "astar":
-        try:
-            from baselines.astar import AStarPlanner
-        except ImportError:
-            raise NotAvailableError("planner 'astar' is not available (baselines.astar is missing)") from None
-        if params:
-            raise ParameterError(f"astar: takes no parameters, got {', '.join(sorted(params))}")
-        return AStarPlanner()
-    raise NotAvailableError(f"planner {name!r} is not available (yet); available: "
-                            f"{', '.join(available_planners()) or 'none'}")
-
-
-def _param_str(v: Any) -> str:
-    """Parameters go to the registry as the strings a user would type after ``--param k=``."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    return str(v)
-
-
-# --------------------------------------------------------------------------------------------
-# learned agents
-
-
-@dataclass
-class AgentRun:
-    """What a learned backend returns for one agent of a batch."""
-
-    seed: int
-    result: PlanResult                       # the greedy evaluation rollout, through the planner interface
-    train_episodes: int
-    env_steps: int
-    train_wall_s: float                      # the batch's wall time divided among its agents
-    episodes_to_converge: int | None
-    curve: dict[str, np.ndarray]             # per-episode arrays: return, success, steps, epsilon
-    stats: dict[str, Any] = field(default_factory=dict)
-
-
-class LearnedBackend(Protocol):
-    """Trains a batch of independent agents on one world and evaluates each greedily."""
-
-    def check(self, config: dict[str, Any]) -> None:
-        """Raise a :class:`TrapbenchError` naming any bad key or value of the agent config."""
-
-    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
-        """Train one agent per seed (in one batch) and return them in seed order."""
-
-
-_BACKENDS: dict[str, Callable[[], LearnedBackend]] = {}
-
-
-def register_backend(algo: str, loader: Callable[[], LearnedBackend]) -> None:
-    """Make a trainer available to ``[[agent]] algo = ...`` entries (``loader`` imports lazily)."""
-    _BACKENDS[algo] = loader
-
-
-def _backend(algo: str) -> LearnedBackend:
-    _load_builtin_backends()
-    if algo not in _BACKENDS:
-        raise NotAvailableError(f"agent algo {algo!r} is not available (yet); available: "
-                                f"{', '.join(sorted(_BACKENDS)) or 'none'}")
-    return _BACKENDS[algo]()
-
-
-def available_algos() -> list[str]:
-    _load_builtin_backends()
-    return sorted(_BACKENDS)
-
-
-def _load_builtin_backends() -> None:
-    try:
-        mod = importlib.import_module("evaluation.learned_backends")
-    except ModuleNotFoundError as exc:
-        if exc.name != "evaluation.learned_backends":
-            raise
-        return
-    mod.register_all(register_backend)
-
-
-# --------------------------------------------------------------------------------------------
-# checking entries
-
-
-def check_entry(entry: Entry) -> None:
-    """Build the entry's planner (or check its agent config) once, so bad names and values fail early."""
-    if entry.kind == "planner":
-        make_planner(entry.name, entry.params)
-    else:
-        _backend(entry.name).check(dict(entry.params))
-
-
-# --------------------------------------------------------------------------------------------
-# scoring
-
-
-@dataclass
-class RunRecord:
-    """One scored run: what the store keeps (see :mod:`evaluation.store` for the columns)."""
-
-    run_key: str
-    cell_key: str
-    kind: str
-    planner: str
-    label: str
-    params: dict[str, Any]
-    budget: dict[str, Any]
-    world: str
-    world_hash: str
-    seed: int
-    status: str = "ok"                       # "ok" or "error"
-    error: str | None = None
-    outcome: str | None = None
-    claimed_outcome: str | None = None
-    reason: str | None = None
-    length_m: float | None = None
-    optimum_m: float | None = None
-    optimality_ratio: float | None = None
-    time_s: float | None = None
-    train_episodes: int | None = None
-    env_steps: int | None = None
-    train_wall_s: float | None = None
-    episodes_to_converge: int | None = None
-    stats: dict[str, Any] = field(default_factory=dict)
-    trajectory: np.ndarray | None = None
-    curve: dict[str, np.ndarray] | None = None
-    wall_s: float = 0.0
-    started_at: float = 0.0
-    finished_at: float = 0.0
-
-
-#: Disc radius (cells) of the harness's centreline check against polygon geometry.
-CENTRELINE_RADIUS_CELLS = 1e-6
-
-
-def first_collision(world: World, traj: np.ndarray) -> int | None:
-    """Index of the first segment (or point, for a one-point trajectory) that leaves the map or enters an obstacle.
-
-    The obstacles are the world's continuous geometry: for a world with building polygons (the
-    London block) the polygons themselves, checked exactly for the centreline (the conservative
-    grid covers more than the buildings, so a valid flight may cross obstacle *cells*); otherwise
-    the obstacle cells, sampled every ``SAMPLE_STEP`` cells along each segment.
-    """
-    if world.metadata.get("obstacle_polygons"):
-        from worldgen.continuous import continuous_world, validate_trajectory
-
-        # a point disc (1e-6 cell): the validator allows touching, so radius 0 would accept points inside
-        check = validate_trajectory(continuous_world(world, CENTRELINE_RADIUS_CELLS), traj)
-        return None if check.ok else int(check.first_bad or 0)
-    t = np.asarray(traj, dtype=float).reshape(-1, 2) / world.cell_size  # cell units, x = col, y = row
-    h, w = world.shape
-    if len(t) == 1:
-        seg_pts, seg_id = t, np.zeros(1, dtype=np.int64)
-    else:
-        d = np.diff(t, axis=0)
-        n = np.maximum(1, np.ceil(np.linalg.norm(d, axis=1) / SAMPLE_STEP).astype(np.int64))
-        seg_id = np.repeat(np.arange(len(d)), n + 1)
-        offs = np.arange(seg_id.size) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
-        frac = offs / np.repeat(n, n + 1)
-        seg_pts = t[seg_id] + d[seg_id] * frac[:, None]
-    x, y = seg_pts[:, 0], seg_pts[:, 1]
-    outside = (x < 0) | (y < 0) | (x > w) | (y > h)
-    col = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
-    row = np.clip(np.floor(y).astype(np.int64), 0, h - 1)
-    bad = outside | world.occ[row, col]
-    if not bad.any():
-        return None
-    return int(seg_id[np.argmax(bad)])
-
-
-def stall_index(world: World, fld: np.ndarray, traj: np.ndarray, window: int = STALL_WINDOW,
-                tol: float = 1e-6) -> int | None:
-    """First trajectory point after which the cost-to-go fails to improve on its best for ``window`` points.
-
-    None when the trajectory keeps making progress (or is shorter than the window).
-    """
-    t = np.asarray(traj, dtype=float).reshape(-1, 2)
-    if len(t) <= window:
-        return None
-    h, w = world.shape
-    cols = np.clip(np.floor(t[:, 0] / world.cell_size).astype(np.int64), 0, w - 1)
-    rows = np.clip(np.floor(t[:, 1] / world.cell_size).astype(np.int64), 0, h - 1)
-    c = fld[rows, cols]
-    best = np.minimum.accumulate(np.where(np.isfinite(c), c, np.inf))
-    # index of the last strict improvement at or before each point
-    improved = np.r_[True, best[1:] < best[:-1] - tol]
-    last = np.maximum.accumulate(np.where(improved, np.arange(len(c)), 0))
-    stalled = np.nonzero(np.arange(len(c)) - last >= window)[0]
-    return int(last[stalled[0]]) if stalled.size else None
-
-
-def trap_diagnosis(ctx: WorldContext, traj: np.ndarray) -> dict[str, Any]:
-    """Why a trajectory that stops short looks trapped, judged on the geodesic field.
-
-    Uses the shared detector :func:`worldgen.progress.detect` (stall / revisit) where it exists,
-    and :func:`stall_index` otherwise; the keys are ``trap_test``, ``trap_step`` and ``trap_detail``.
-    """
-    try:
-        from worldgen.progress import detect
-    except ImportError:
-        s = stall_index(ctx.world, ctx.field, traj)
-        return {"trap_test": None if s is None else "stall", "trap_step": s, "trap_detail": ""}
-    v = detect(ctx.field, ctx.world.cell_size, traj)
-    return {"trap_test": None if v is None else v.reason, "trap_step": None if v is None else int(v.step),
-            "trap_detail": "" if v is None else v.detail}
-
-
-def recheck(ctx: WorldContext, result: PlanResult) -> tuple[Outcome, str]:
-    """The uniform outcome of a planner's result (module docstring), with a one-line reason."""
-    world = ctx.world
-    claimed = Outcome(result.outcome)
-    traj = np.asarray(result.trajectory, dtype=float).reshape(-1, 2)
-    if len(traj) == 0:
-        return Outcome.FAILED, "no trajectory" if claimed is not Outcome.FAILED else str(result.stats.get("reason", "no solution"))
-    if result.cells is not None and len(result.cells) > 0:
-        if not is_valid_path(world.occ, result.cells):
-            return Outcome.CRASHED, "grid path breaks the move rule (obstacle, jump or corner cut)"
-    k = first_collision(world, traj)
-    if k is not None:
-        x, y = traj[min(k, len(traj) - 1)]
-        return Outcome.CRASHED, f"segment {k} from ({x:.2f}, {y:.2f}) m leaves the map or hits an obstacle"
-    if world.xy_to_cell(*traj[0]) != world.start:
-        return Outcome.FAILED, f"trajectory starts at {tuple(np.round(traj[0], 2))} m, not in the start cell"
-    if world.xy_to_cell(*traj[-1]) == world.goal:
-        return Outcome.REACHED, "ends in the goal cell"
-    if claimed is Outcome.CRASHED:
-        return Outcome.CRASHED, "the planner reports a crash"
-    if claimed is Outcome.FAILED:
-        return Outcome.FAILED, str(result.stats.get("reason", "no solution within the budget"))
-    if claimed is Outcome.REACHED:
-        return Outcome.TRAPPED, "claimed reached, but the trajectory stops short of the goal cell"
-    return Outcome.TRAPPED, str(result.stats.get("reason", "stopped short of the goal"))
-
-
-def score(ctx: WorldContext, result: PlanResult, record: RunRecord) -> RunRecord:
-    """Fill ``record`` with the uniform outcome and metrics of ``result``."""
-    outcome, reason = recheck(ctx, result)
-    traj = np.asarray(result.trajectory, dtype=float).reshape(-1, 2)
-    length = trajectory_length(traj) if len(traj) else math.nan
-    record.outcome = outcome.value
-    record.claimed_outcome = Outcome(result.outcome).value
-    record.reason = reason
-    record.length_m = length if math.isfinite(length) else None
-    record.optimum_m = ctx.optimum_m if math.isfinite(ctx.optimum_m) else None
-    if outcome is Outcome.REACHED and record.optimum_m and record.optimum_m > 0:
-        record.optimality_ratio = length / record.optimum_m
-    record.time_s = float(result.time_s)
-    stats = dict(result.stats)
-    if outcome is not Outcome.REACHED and len(traj):
-        stats.update(trap_diagnosis(ctx, traj))
-        h, w = ctx.world.shape
-        end = ctx.world.xy_to_cell(*traj[-1])
-        if 0 <= end[0] < h and 0 <= end[1] < w and math.isfinite(ctx.field[end]):
-            stats["final_cost_to_go_m"] = float(ctx.field[end]) * ctx.world.cell_size
-    record.stats = stats
-    record.trajectory = traj
-    return record
+from worldgen.errors import TrapbenchError
+from worldgen.planning import Budget
+
+from .experiment import Cell
+from .learned_types import AgentRun, LearnedBackend
+from .registries import (NotAvailableError, PlannerFactory, _backend, _load_builtin_backends, _param_str, _registry,
+                         available_algos, available_planners, check_entry, make_planner, register_backend,
+                         register_planner)
+from .scoring import (CENTRELINE_RADIUS_CELLS, SAMPLE_STEP, STALL_WINDOW, RunRecord, first_collision, recheck, score,
+                      stall_index, trap_diagnosis)
+from .world_context import WorldContext, _distance_field, world_context
+
+__all__ = ["AgentRun", "CENTRELINE_RADIUS_CELLS", "LearnedBackend", "NotAvailableError", "PlannerFactory",
+           "RunRecord", "SAMPLE_STEP", "STALL_WINDOW", "WorldContext", "available_algos", "available_planners",
+           "check_entry", "first_collision", "limit_threads", "make_planner", "recheck", "register_backend",
+           "register_planner", "run_cell", "score", "stall_index", "trap_diagnosis", "world_context",
+           "_backend", "_distance_field", "_load_builtin_backends", "_param_str", "_registry"]
 
 
 def _record(cell: Cell, seed: int) -> RunRecord:

@@ -30,7 +30,7 @@ from worldgen.errors import ParameterError
 from worldgen.planning import Budget, Outcome, PlanResult, cells_to_trajectory, trajectory_length
 from worldgen.world import World
 
-from .harness import AgentRun, LearnedBackend
+from .learned_types import AgentRun, LearnedBackend
 
 
 class GridAgentBackend:

@@ -529,7 +529,7 @@ def _curve_figures(L: list[str], store: Store, agents: list[Entry], worlds: list
 
 def _trajectory_figures(L: list[str], store: Store, labels: list[str], worlds: list[str], by: Any,
                         fig_dir: Path, base: Path) -> None:
-    from .harness import world_context
+    from .world_context import world_context
 
     shown = False
     for w in worlds:
