@@ -2,7 +2,7 @@
 
 File format (every key except ``name`` and at least one entry is optional)::
 
-    name = "quick"                 # experiment name (letters, digits, - _ .); reports/NAME.md
+    name = "quick"                 # experiment name (letters, digits, - _ .); trapbench-out/NAME.md
     description = "one line"
     seed = 0                       # default first seed of every entry
     worlds = ["fig13", "env1"]     # world names as `trapbench worlds` resolves them
@@ -181,7 +181,7 @@ class Experiment:
 
 @functools.lru_cache(maxsize=None)
 def _resolved_cached(algo: str, params_json: str) -> dict[str, Any] | None:
-    from .harness import NotAvailableError, _backend
+    from .registries import NotAvailableError, _backend
 
     try:
         backend = _backend(algo)
@@ -403,7 +403,8 @@ def validate(exp: Experiment) -> Experiment:
 
     Raises the toolkit's own errors naming the entry and the problem. Fills ``exp.world_hashes``.
     """
-    from . import harness  # harness imports the planners and trainers; keep parsing light
+    from .registries import NotAvailableError, check_entry  # they import planners and trainers: keep parsing light
+    from .world_context import world_context
 
     import_plugins(exp.plugins)
     kept: list[Entry] = []
@@ -411,8 +412,8 @@ def validate(exp: Experiment) -> Experiment:
     for e in exp.entries:
         where = f"{exp.path or exp.name}: [[{e.kind}]] {e.label!r}"
         try:
-            harness.check_entry(e)
-        except harness.NotAvailableError as exc:
+            check_entry(e)
+        except NotAvailableError as exc:
             if e.optional:
                 exp.skipped.append(f"{e.label}: skipped, {exc}")
                 continue
@@ -430,8 +431,27 @@ def validate(exp: Experiment) -> Experiment:
         raise ParameterError(f"{exp.path or exp.name}: nothing to run ({'; '.join(exp.skipped)})")
     for w in exp.all_worlds():
         try:
-            exp.world_hashes[w] = harness.world_context(w).world.content_hash()
+            exp.world_hashes[w] = world_context(w).world.content_hash()
         except TrapbenchError as exc:
             raise type(exc)(f"{exp.path or exp.name}: world {w!r}: {exc}") if not isinstance(exc, FileFormatError) \
                 else exc from None
     return exp
+
+
+def check_replaces(exp: Experiment, stored: dict[str, Any] | None, replace: bool) -> None:
+    """Refuse to run ``exp`` under a name whose stored definition differs, unless ``replace``.
+
+    ``stored`` is the store's row of the same name (``Store.experiment``). Definitions are compared
+    as parsed TOML, so a comment or layout change is not a change; a changed one would silently
+    replace the stored definition and rewrite its report from other runs.
+    """
+    if stored is None or replace or stored.get("config_hash") == exp.config_hash:
+        return
+    try:
+        same = tomllib.loads(stored.get("source") or "") == tomllib.loads(exp.source)
+    except tomllib.TOMLDecodeError:
+        same = False
+    if not same:
+        raise ParameterError(f"experiment {exp.name!r} is stored with another definition (from "
+                             f"{stored.get('origin') or 'an unknown source'}); rename it, use another --db, or "
+                             f"give --replace to replace the stored definition")

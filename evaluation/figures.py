@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from worldgen.style import draw_endpoints  # noqa: E402
 from worldgen.world import World  # noqa: E402
 
 from .stats import Interval, mean_std_band  # noqa: E402
@@ -60,8 +61,10 @@ def rate_bars(rates: dict[str, dict[str, Interval]], path: str | os.PathLike[str
 
 
 def learning_curves(curves: dict[str, np.ndarray], path: str | os.PathLike[str], *, ylabel: str = "episode return",
-                    title: str = "", smooth: int = 1) -> Path:
-    """``curves[label]`` is an (agents, episodes) array; draws the mean with a ± std band per label."""
+                    title: str = "", smooth: int = 1, ylim: tuple[float, float] | None = None) -> Path:
+    """``curves[label]`` is an (agents, episodes) array; draws the mean with a ± std band per label.
+
+    ``ylim`` fixes the axis (a success share: 0–1, so a flat 0 is not drawn on a ±0.04 axis)."""
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     for i, (lab, arr) in enumerate(curves.items()):
         a = np.asarray(arr, dtype=float)
@@ -76,6 +79,8 @@ def learning_curves(curves: dict[str, np.ndarray], path: str | os.PathLike[str],
         ax.fill_between(ep, mean - std, mean + std, color=c, alpha=0.2, lw=0)
     ax.set_xlabel("episode")
     ax.set_ylabel(ylabel)
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     ax.grid(alpha=0.3)
     if title:
         ax.set_title(title)
@@ -97,7 +102,8 @@ def _moving_average(a: np.ndarray, k: int) -> np.ndarray:
 
 def trajectories(world: World, trajs: dict[str, Sequence[np.ndarray]], path: str | os.PathLike[str], *,
                  title: str = "") -> Path:
-    """Each label's trajectories (metres, continuous frame) over the world's grid; start ○, goal ★."""
+    """Each label's trajectories (metres, continuous frame) over the world's grid; start and goal in the
+    shared style (:mod:`worldgen.style`: red disc, blue star, never clipped)."""
     h, w = world.shape
     cs = world.cell_size
     fig, ax = plt.subplots(figsize=(5.2, 5.2 * h / w if w else 5.2))
@@ -112,8 +118,7 @@ def trajectories(world: World, trajs: dict[str, Sequence[np.ndarray]], path: str
             ax.plot(t[-1, 0], t[-1, 1], marker="x", color=c, ms=5)
     sx, sy = world.cell_to_xy(world.start)
     gx, gy = world.cell_to_xy(world.goal)
-    ax.plot(sx, sy, "o", color="tab:green", ms=8, mec="k", label="start")
-    ax.plot(gx, gy, "*", color="gold", ms=13, mec="k", label="goal")
+    draw_endpoints(ax, (sx, sy), (gx, gy), 8)
     ax.set_xlim(0, w * cs)
     ax.set_ylim(h * cs, 0)
     ax.set_xlabel("x (m)")

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .console import console, err_console
+from .console import console, err_console, message
+from .outputs import OUTPUT_DIR, check_output_file, default_report_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,26 +16,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", "-j", type=int, default=None, help="worker processes (default: the number of cores)")
     p.add_argument("--db", default="results.db", help="results store (SQLite; default results.db)")
     p.add_argument("--report", "-o", default=None, metavar="PATH",
-                   help="where to write the report (default reports/NAME.md)")
+                   help=f"where to write the report (default {OUTPUT_DIR}/NAME.md)")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
     p.add_argument("--check", action="store_true", help="only validate the experiment and say what would run")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
+    p.add_argument("--replace", action="store_true",
+                   help="run even when the store holds a different experiment of the same name (replaces its definition)")
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from worldgen.errors import ParameterError
 
-    from ..experiment import load_experiment, validate
+    from ..experiment import check_replaces, load_experiment, validate
     from ..runner import pending_work, run_experiment
     from ..store import Store
 
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
     exp = validate(load_experiment(args.experiment))
+    report_path = None if args.no_report or args.check else check_output_file(
+        args.report or default_report_path(exp.name), "--report")
     for note in exp.skipped:
-        err_console.print(f"[yellow]note:[/] {note}", highlight=False)
+        message("note", note, "yellow")
     with Store(args.db) as store:
+        check_replaces(exp, store.experiment(exp.name), args.replace)
         if args.check:
             work, skipped = pending_work(exp, store)
             console.print(f"{exp.name}: {exp.n_runs()} runs in {len(exp.cells())} cells over "
@@ -47,11 +52,10 @@ def _run(args: argparse.Namespace) -> int:
                       f"{summary.error_runs} failed ({summary.failed_cells} cells) in {summary.elapsed_s:.1f} s "
                       f"→ {args.db}", highlight=False)
         for e in summary.errors:
-            err_console.print(f"[red]failed:[/] {e}", highlight=False)
+            message("failed", str(e), "red")
         if not args.no_report:
             from ..report import write_report
 
-            out = Path(args.report) if args.report else Path("reports") / f"{exp.name}.md"
-            write_report(store, exp.name, out)
-            console.print(f"report → {out}", highlight=False)
+            write_report(store, exp.name, report_path)
+            console.print(f"report → {report_path}", highlight=False)
     return 1 if summary.error_runs else 0

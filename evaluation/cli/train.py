@@ -26,6 +26,7 @@ import numpy as np
 from worldgen.errors import ParameterError
 
 from .console import console, err_console, print_json
+from .outputs import check_output_dir
 
 AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning")
 #: Options that set a network trainer's hyper-parameters (not the tabular agent's).
@@ -35,7 +36,7 @@ NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train independent DQN / DDQN / SB3-DQN / tabular Q-learning agents on a grid world",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
     p.add_argument("--settings", choices=("paper", "competent"), default="paper",
@@ -44,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "action-out head, update every 4 steps, greedy evaluation every 10 episodes, best snapshot "
                         "kept, potential reading with goal-phi map)")
     p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative",
-                   help="reward model (default cumulative)")
+                   help="reward model: traditional (crash and reach only) or the paper's cumulative map, eq. (8) "
+                        "(default cumulative)")
     p.add_argument("--reading", choices=("literal", "potential", "increment"), default=None,
                    help="how the cumulative map becomes a step reward (default: literal; competent: potential)")
     p.add_argument("--goal-phi", choices=("zero", "map"), default=None,
@@ -55,10 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rs-reading", choices=("markov", "entry"), default="markov",
                    help="which connectivity C(i, j, k) RS uses: markov (per cell, default) or entry (j = the border "
                         "the agent entered its region through; j joins the observation); needs --rs hard or soft")
-    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant (default 0.5)")
-    p.add_argument("--l", type=int, dest="l", default=None, help="half side of the l-square (default 1)")
-    p.add_argument("--omega", type=float, default=None, help="soft RS ω (default 0.5)")
-    p.add_argument("--rho", type=float, default=None, help="soft RS ρ (default 0.5)")
+    p.add_argument("--C", type=float, dest="C", default=None, help="cumulative reward constant C ≤ R_reach/2 (default 0.5)")
+    p.add_argument("--l", type=int, dest="l", default=None, help="safety range l: the (2l+1)² square (default 1)")
+    p.add_argument("--omega", type=float, default=None, help="soft RS decision ω in (0, 1), eq. (11) (default 0.5)")
+    p.add_argument("--rho", type=float, default=None, help="soft RS decision ρ in (0, 1), eq. (11) (default 0.5)")
     p.add_argument("--region", type=int, default=None, help="RS region side N (default 6)")
     p.add_argument("--parts", type=int, default=None, help="RS parts per side λ (default 2)")
     p.add_argument("--gamma", type=float, default=None,
@@ -220,8 +222,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--threads must be at least 1, got {args.threads}")
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.output is not None and args.output.exists() and not args.output.is_dir():
-        raise ParameterError(f"output {args.output} exists and is not a directory")
+    if args.output is not None:
+        check_output_dir(args.output)
     world = load_world(args.world)
     cfg, rcfg = _configs(args)
     from learned.dqn import agent_seeds
@@ -245,10 +247,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, reward: Any, seeds: list[int]) -> Any:
     import torch
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("{task.fields[info]}")]
+               TextColumn("episodes"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+               TextColumn("{task.fields[info]}")]
     total = args.agents * cfg.episodes
     with Progress(*columns, console=err_console, transient=True) as bar:
         task = bar.add_task(f"train {args.agent}", total=total, info="")

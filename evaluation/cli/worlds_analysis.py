@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 from pathlib import Path
 from typing import get_args
 
@@ -21,8 +22,10 @@ from learned.rewards import GoalPhi, Model, Reading, RewardConfig, build_grid_re
 from worldgen.errors import ParameterError
 from worldgen.registry import resolve
 from worldgen.segmentation import Segmentation, SegmentationParams, segment
+from worldgen.style import draw_endpoints, endpoint_handles
 from worldgen.world import World
 
+from .outputs import check_output_file
 from .console import console, print_json
 
 
@@ -51,7 +54,8 @@ def add_reward_options(p: argparse.ArgumentParser, reading_help: str = "per-step
     """The reward-model options (:class:`learned.rewards.RewardConfig`), shared by the commands
     that take a reward; :func:`reward_config_from_args` reads them back."""
     d = RewardConfig()
-    p.add_argument("--model", choices=get_args(Model), required=True)
+    p.add_argument("--model", choices=get_args(Model), required=True,
+                   help="reward model: traditional (crash and reach only) or the paper's cumulative map, eq. (8)")
     p.add_argument("--reading", choices=get_args(Reading), default="literal", help=reading_help)
     p.add_argument("--goal-phi", choices=get_args(GoalPhi), default=None,
                    help="the goal's potential (potential/increment readings; default: the reading's own)")
@@ -77,13 +81,9 @@ def reward_config_from_args(args: argparse.Namespace, world: World, **extra: obj
 
 
 def _prepare_output(path: Path) -> Path:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"-o {path}: cannot create the folder {path.parent}: {exc.strerror or exc}") from None
     if path.suffix.lower() != ".png":
         raise ParameterError(f"-o {path}: the picture is written as PNG; give a .png file name")
-    return path
+    return check_output_file(path)
 
 
 def _save(fig, path: Path) -> None:
@@ -111,10 +111,11 @@ def cmd_segment(args: argparse.Namespace) -> int:
     pieces = f" ({seg.num_nodes} pieces)" if params.nodes == "components" else ""
     console.print(f"{world.name}: N={params.region}, λ={params.parts}, nodes={params.nodes}: {seg.num_regions} regions "
                   f"({seg.grid_shape[0]}x{seg.grid_shape[1]}), {seg.num_parts} border parts{pieces}, "
-                  f"{zero} free cells with multiplier 0")
-    console.print("route: " + ("none" if route is None else f"{len(route)} nodes {route if len(route) <= 30 else ''}"))
+                  f"{zero} free cells with multiplier 0", markup=False)
+    console.print("route: " + ("none" if route is None else f"{len(route)} nodes {route if len(route) <= 30 else ''}"),
+                  markup=False)
     if args.output is not None:
-        console.print(f"wrote {args.output}")
+        console.print(f"wrote {args.output}", markup=False)
     return 0
 
 
@@ -194,8 +195,7 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
         p = np.array(pts)
         ax.plot(p[:, 0], p[:, 1], "-o", color=(0.0, 0.6, 0.1), linewidth=2 if small else 1, markersize=4 if small else 1.5)
     ms = 10 if small else 6
-    ax.plot(sc + 0.5, sr + 0.5, "o", color=(0.86, 0, 0), markersize=ms, markeredgecolor="k")
-    ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=ms + 4, markeredgecolor="k")
+    draw_endpoints(ax, (sc + 0.5, sr + 0.5), (gc + 0.5, gr + 0.5), ms, label=False)
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)
     ax.set_title(f"{world.name}: N={seg.params.region}, λ={seg.params.parts}, nodes={seg.params.nodes}, "
@@ -205,8 +205,7 @@ def draw_segmentation(world: World, seg: Segmentation, path: Path, route: bool =
                Patch(facecolor=0.45 * colours[0] + 0.55,
                      label="border pieces (colour = node)" if seg.params.nodes == "components"
                      else "border parts (colour = node)"),
-               Line2D([], [], marker="o", color=(0.86, 0, 0), linestyle="", label="start"),
-               Line2D([], [], marker="*", color=(0, 0.24, 0.9), linestyle="", markersize=10, label="goal")]
+               *endpoint_handles()]
     if route and rt:
         handles.append(Line2D([], [], color=(0.0, 0.6, 0.1), marker="o", label="border-part route"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=3, fontsize=8, frameon=False)
@@ -247,10 +246,28 @@ def cmd_reward(args: argparse.Namespace) -> int:
         return 0
     free = ~world.occ
     console.print(f"{world.name}: {cfg.model} reward ({cfg.reading}, rs={cfg.rs}): free cells from "
-                  f"{values[free].min():.4g} to {values[free].max():.4g}; goal {values[world.goal]:.4g}")
+                  f"{values[free].min():.4g} to {values[free].max():.4g}; goal {values[world.goal]:.4g}", markup=False)
+    note = reward_caption(world, values, cfg)
+    if note:
+        console.print(f"note: {note}", markup=False)
     if args.output is not None:
-        console.print(f"wrote {args.output}")
+        console.print(f"wrote {args.output}", markup=False)
     return 0
+
+
+def reward_caption(world: World, values: np.ndarray, cfg: RewardConfig) -> str | None:
+    """What the map shows that a reader would not expect: free cells that pay more than the goal."""
+    free = ~world.occ & np.isfinite(values)
+    free[world.goal] = False
+    if not free.any() or cfg.reading == "potential":
+        return None
+    best, goal = float(values[free].max()), float(values[world.goal])
+    if best <= goal:
+        return None
+    return (f"free cells pay up to {best:.4g}, more than the goal's {goal:.4g}: eq. (8) C/(d·D) beside the goal "
+            f"exceeds R_reach, so the reward itself can make an agent hover (docs/rewards.md)"
+            + ("; RS keeps a pocket bright wherever its region's exit toward the goal is connected" if cfg.rs != "none"
+               else ""))
 
 
 def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path) -> None:
@@ -267,9 +284,14 @@ def draw_reward(world: World, values: np.ndarray, cfg: RewardConfig, path: Path)
     im = ax.imshow(data, extent=(0, W, H, 0), cmap=cmap, interpolation="nearest")
     fig.colorbar(im, ax=ax, label="potential Φ(s)" if cfg.reading != "literal" else "reward of arriving R(s')")
     (sr, sc), (gr, gc) = world.start, world.goal
-    ax.plot(sc + 0.5, sr + 0.5, "o", color=(0.86, 0, 0), markersize=9, markeredgecolor="w")
-    ax.plot(gc + 0.5, gr + 0.5, "*", color=(0, 0.24, 0.9), markersize=13, markeredgecolor="w")
+    draw_endpoints(ax, (sc + 0.5, sr + 0.5), (gc + 0.5, gr + 0.5), 9)
+    ax.legend(handles=endpoint_handles(), loc="upper left", bbox_to_anchor=(0.0, -0.06), ncol=2, fontsize=8,
+              frameon=False)
     extra = f", rs={cfg.rs} (N={cfg.region}, λ={cfg.parts})" if cfg.rs != "none" else ""
     ax.set_title(f"{world.name}: {cfg.model} reward, {cfg.reading}{extra}; C={cfg.C:g}, l={cfg.l}", fontsize=10)
+    caption = reward_caption(world, values, cfg)
+    if caption:
+        fig.text(0.02, 0.01, textwrap.fill(caption, 110), fontsize=8, va="bottom")
+        fig.subplots_adjust(bottom=0.14)
     _save(fig, path)
     plt.close(fig)
