@@ -1,4 +1,7 @@
-"""``trapbench run PRESET_OR_FILE [--jobs N] [--db results.db]``: run an experiment, then write its report."""
+"""``trapbench run PRESET_OR_FILE [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--db results.db]``.
+
+Runs an experiment, then writes its report. Ctrl-C or SIGTERM stops the workers, keeps the
+finished cells in the store, prints "interrupted" and exits 130 (in :mod:`evaluation.cli.main`)."""
 from __future__ import annotations
 
 import argparse
@@ -10,10 +13,14 @@ from .console import console, err_console
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run an experiment (a preset or a TOML file) into the results store",
                        description="Run an experiment: validate it, run every run the store does not have yet "
-                                   "(on a process pool), then write its markdown report.")
+                                   "(on a process pool or a Dask cluster), then write its markdown report.")
     p.add_argument("experiment", metavar="PRESET_OR_FILE",
                    help="a built-in preset (quick, table6, training-efficiency, classical-vs-learned) or a .toml file")
     p.add_argument("--jobs", "-j", type=int, default=None, help="worker processes (default: the number of cores)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where cells run: a local process pool (default) or a Dask cluster (pip install -e '.[cluster]')")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --executor dask: the scheduler of a running cluster (default: a local cluster of --jobs workers)")
     p.add_argument("--db", default="results.db", help="results store (SQLite; default results.db)")
     p.add_argument("--report", "-o", default=None, metavar="PATH",
                    help="where to write the report (default reports/NAME.md)")
@@ -26,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from worldgen.errors import ParameterError
 
+    from ..executors import terminate_as_interrupt
     from ..experiment import load_experiment, validate
     from ..runner import pending_work, run_experiment
     from ..store import Store
@@ -42,7 +50,9 @@ def _run(args: argparse.Namespace) -> int:
                           f"{len(exp.all_worlds())} worlds; {skipped} already stored, "
                           f"{sum(len(s) for _, s in work)} to run in {len(work)} cells", highlight=False)
             return 0
-        summary = run_experiment(exp, store, jobs=args.jobs, show_progress=not args.quiet, console=err_console)
+        with terminate_as_interrupt():
+            summary = run_experiment(exp, store, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
+                                     show_progress=not args.quiet, console=err_console)
         console.print(f"{exp.name}: {summary.done_runs} runs done, {summary.skipped_runs} already stored, "
                       f"{summary.error_runs} failed ({summary.failed_cells} cells) in {summary.elapsed_s:.1f} s "
                       f"→ {args.db}", highlight=False)
