@@ -30,6 +30,7 @@ from .executors import WORKER_DIED, Done, Running, Work, error_records, init_wor
 
 INSTALL_HINT = "--executor dask needs the optional 'distributed' package: pip install -e '.[cluster]' (or pip install distributed)"
 _CLOSE_TIMEOUT_S = 10
+_FETCH_TIMEOUT_S = 20   # a cell's records are at most a few MB
 
 
 def _distributed() -> Any:
@@ -51,25 +52,45 @@ class DaskExecutor:
     def run(self, work: Work, plugins: tuple[str, ...], done: Done, running: Running) -> None:
         if not work:
             return
+        import dask
+
         d = self.distributed
         cluster, client = self._connect()
         token = uuid.uuid4().hex[:8]
-        futures: dict[Any, int] = {}
+        pending: dict[Any, int] = {}      # future -> index of its cell in work
+        fetches = [0] * len(work)          # results lost while fetching them, per cell
+        stale: list[Any] = []
+
+        def submit(i: int) -> None:
+            cell, seeds = work[i]
+            key = f"{cell.title} #{i}-{token}-{fetches[i]}"
+            pending[client.submit(_run_cell_task, cell, seeds, plugins, key=key)] = i
+
         try:
-            for i, (cell, seeds) in enumerate(work):
-                futures[client.submit(_run_cell_task, cell, seeds, plugins, key=f"{cell.title} #{i}-{token}")] = i
-            pending = set(futures)
+            for i in range(len(work)):
+                submit(i)
+            max_fetches = int(dask.config.get("distributed.scheduler.allowed-failures")) + 1
             while pending:
                 try:
                     finished = d.wait(list(pending), timeout=0.5, return_when="FIRST_COMPLETED").done
                 except TimeoutError:
                     finished = set()
-                pending -= finished
-                running(min(sum(client.nthreads().values()), len(pending)))
+                running(min(sum(client.nthreads().values()), len(pending) - len(finished)))
                 for f in finished:
-                    i = futures[f]
+                    i = pending.pop(f)
                     try:
-                        recs, env = f.result()
+                        recs, env = f.result(timeout=_FETCH_TIMEOUT_S)
+                    except TimeoutError:
+                        # the worker holding the result died before we fetched it, and Dask's
+                        # recomputation can leave the fetch waiting forever: run the cell again
+                        # (the stale future is kept, not cancelled: cancelling it under a waiting
+                        # fetch makes asyncio print an unretrieved AllExit)
+                        stale.append(f)
+                        fetches[i] += 1
+                        if fetches[i] < max_fetches:
+                            submit(i)
+                            continue
+                        recs, env = error_records(*work[i], RuntimeError(f"{WORKER_DIED}: result lost")), None
                     except d.KilledWorker as exc:
                         recs, env = error_records(*work[i], RuntimeError(f"{WORKER_DIED}: {exc}")), None
                     except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be unpickled
@@ -77,21 +98,24 @@ class DaskExecutor:
                     f.release()
                     done(i, recs, env)
         except BaseException:
-            client.cancel(list(futures), force=True)
+            client.cancel(list(pending), force=True)
             raise
         finally:
             _close(client, cluster)
 
     def _connect(self) -> tuple[Any, Any]:
+        import dask
+
         d = self.distributed
         if self.scheduler is not None:
             try:
                 return None, d.Client(self.scheduler, timeout=30)
             except (OSError, TimeoutError) as exc:
                 raise ParameterError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from None
-        with sigint_ignored():  # the workers (and their later restarts, see dask_setup) leave Ctrl-C to us
+        # one cell at a time per worker thread: a worker that dies takes only the cell it was running with it
+        with sigint_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
             cluster = d.LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                     memory_limit=0, dashboard_address=None, silence_logs=logging.ERROR,
+                                     memory_limit=0, dashboard_address=None, silence_logs=logging.CRITICAL,
                                      preload=[__name__])
             try:
                 client = d.Client(cluster)

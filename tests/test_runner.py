@@ -140,26 +140,40 @@ def _count(db: Path) -> int:
         return 0
 
 
-def test_kill_minus_9_mid_run_then_resume(tmp_path: Path) -> None:
-    exp_file = tmp_path / "kill.toml"
-    exp_file.write_text(KILL_EXP)
-    db = tmp_path / "kill.db"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "evaluation.cli.main", "run", str(exp_file), "--db", str(db), "--jobs", "2",
-           "--no-report", "--quiet"]
-    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+def start_run(tmp_path: Path, text: str, *extra: str, min_rows: int = 3) -> tuple[subprocess.Popen, list[str], dict, Path]:
+    """Start ``trapbench run`` on the experiment ``text`` in a subprocess (its own session) and wait
+    until ``min_rows`` runs are stored; return the process, its command, environment and store."""
+    exp_file = tmp_path / "exp.toml"
+    exp_file.write_text(text)
+    db = tmp_path / "run.db"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE.parent), str(HERE), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "evaluation.cli.main", "run", str(exp_file), "--db", str(db), "--no-report", "--quiet",
+           *extra]
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
+    deadline = time.time() + 180
+    while _count(db) < min_rows and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    if proc.poll() is not None or _count(db) < min_rows:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"the run ended (or stalled) before it could be stopped: {err[-2000:]}")
+    return proc, cmd, env, db
+
+
+def test_kill_minus_9_mid_run_then_resume(tmp_path: Path) -> None:
+    proc, cmd, env, db = start_run(tmp_path, KILL_EXP, "--jobs", "2")
     try:
-        deadline = time.time() + 120
-        while _count(db) < 3 and time.time() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-        assert proc.poll() is None, "the run finished before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)   # the run and its workers, as kill -9 of the job would
         proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    total = 32
+    assert_resumes(db, cmd, env, tmp_path)
+
+
+def assert_resumes(db: Path, cmd: list[str], env: dict, cwd: Path, total: int = 32) -> None:
+    """The store of a stopped run is consistent, and rerunning ``cmd`` completes exactly the rest."""
     with Store(db) as store:
         assert store.integrity_ok()
         rows = store.runs()
@@ -167,7 +181,7 @@ def test_kill_minus_9_mid_run_then_resume(tmp_path: Path) -> None:
         assert 3 <= killed_at < total
         assert all(r["status"] == "ok" and r["outcome"] in ("reached", "crashed") for r in rows)
         before = {r["run_key"]: r["finished_at"] for r in rows}
-    done = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert f"{total - killed_at} runs done, {killed_at} already stored, 0 failed" in " ".join(done.stdout.split())
     with Store(db) as store:
