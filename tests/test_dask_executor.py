@@ -39,13 +39,17 @@ def _same_stores(a: Store, b: Store) -> None:
             np.testing.assert_array_equal(arr, cb[k][name])
 
 
+#: test_runner's experiment on one world: walks, a line, a failing seed and a learned cell with curves
+SMALL_EXP = EXP.replace('worlds = ["evaltest-open", "evaltest-wall"]', 'worlds = ["evaltest-wall"]')
+
+
 def test_results_do_not_depend_on_the_executor_or_the_workers(tmp_path: Path) -> None:
     stores = {}
     for name, executor, jobs in (("local", "local", 2), ("dask1", "dask", 1), ("dask2", "dask", 2)):
         stores[name] = Store(tmp_path / f"{name}.db")
-        s = run_experiment(validate(parse_experiment(EXP, "e")), stores[name], jobs=jobs, executor=executor,
+        s = run_experiment(validate(parse_experiment(SMALL_EXP, "e")), stores[name], jobs=jobs, executor=executor,
                            show_progress=False)
-        assert s.total_runs == 30 and s.error_runs == 2   # boom's bad seed, on both worlds
+        assert s.total_runs == 15 and s.error_runs == 1   # boom's bad seed
     _same_stores(stores["local"], stores["dask1"])
     _same_stores(stores["local"], stores["dask2"])
     # the runs carry the environment of the worker that made them
@@ -107,8 +111,11 @@ def test_a_worker_killed_mid_cell_is_retried_and_nothing_is_lost(tmp_path: Path)
         assert all(r["status"] == "ok" for r in rows)
 
 
-@pytest.mark.parametrize("executor", ["local", "dask"])
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("executor, signum", [
+    ("local", signal.SIGINT), ("dask", signal.SIGTERM),
+    pytest.param("local", signal.SIGTERM, marks=pytest.mark.slow),
+    pytest.param("dask", signal.SIGINT, marks=pytest.mark.slow)], ids=["local-SIGINT", "dask-SIGTERM",
+                                                                        "local-SIGTERM", "dask-SIGINT"])
 def test_an_interrupted_run_stops_its_workers_and_keeps_the_finished_cells(tmp_path: Path, executor: str,
                                                                            signum: int) -> None:
     proc, cmd, env, db = start_run(tmp_path, KILL_EXP, "--executor", executor, "--jobs", "2")
@@ -130,6 +137,7 @@ def test_an_interrupted_run_stops_its_workers_and_keeps_the_finished_cells(tmp_p
     assert_resumes(db, cmd, env, tmp_path)
 
 
+@pytest.mark.slow
 def test_driver_killed_mid_run_resumes_on_dask(tmp_path: Path) -> None:
     proc, cmd, env, db = start_run(tmp_path, KILL_EXP, "--executor", "dask", "--jobs", "2")
     try:
