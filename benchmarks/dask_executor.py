@@ -54,11 +54,12 @@ def timed_run(text: str, db: Path, executor: str, jobs: int) -> tuple[float, lis
         return wall, store.runs(trajectories=True)
 
 
-def cell_spans(rows: list[dict]) -> list[tuple[float, float]]:
-    """(start, end) of each cell: its first run's start to its last run's finish."""
+def cell_spans(rows: list[dict], by: str = "cell_key") -> list[tuple[float, float]]:
+    """(start, end) of each cell: its first run's start to its last run's finish (``by="run_key"``
+    for cells of one run each: a cell key is shared by every chunk of an entry on a world)."""
     spans: dict[str, list[float]] = {}
     for r in rows:
-        s = spans.setdefault(r["cell_key"], [r["started_at"], r["finished_at"]])
+        s = spans.setdefault(r[by], [r["started_at"], r["finished_at"]])
         s[0], s[1] = min(s[0], r["started_at"]), max(s[1], r["finished_at"])
     return sorted((a, b) for a, b in spans.values())
 
@@ -108,7 +109,7 @@ def main() -> None:
             walls[executor, n] = timed_run(trivial_exp(n), tmp / f"trivial-{executor}-{n}.db", executor, 1)
     n = args.cells
     per = {e: (walls[e, n + 1][0] - walls[e, 1][0]) / n for e in ("local", "dask")}
-    spans = cell_spans(walls["dask", n + 1][1])
+    spans = cell_spans(walls["dask", n + 1][1], by="run_key")
     gaps = sorted(b[0] - a[1] for a, b in zip(spans, spans[1:]))
     print(f"{n} trivial A* cells: {per['local'] * 1e3:.1f} ms/cell in process, {per['dask'] * 1e3:.1f} ms/cell on "
           f"one Dask worker -> overhead {(per['dask'] - per['local']) * 1e3:.1f} ms/cell (target <= 1000 ms); "
