@@ -2,7 +2,7 @@
 
 - Without a scheduler address: a ``LocalCluster`` on this machine with ``jobs`` worker processes
   of one thread each (one torch/BLAS thread, as in the local pool), no memory limit (the local
-  pool has none either) and no dashboard. With one (``--scheduler tcp://host:8786``): the workers
+  pool has none either) and its HTTP server on a free port. With one (``--scheduler tcp://host:8786``): the workers
   of that cluster, each needing the same installed trapbench and the shared data folder
   (``TRAPBENCH_DATA``); see docs/cluster.md.
 - A task is one cell: its worker returns the cell's records and its own environment (host,
@@ -115,7 +115,7 @@ class DaskExecutor:
         # one cell at a time per worker thread: a worker that dies takes only the cell it was running with it
         with sigint_ignored(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
             cluster = d.LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                     memory_limit=0, dashboard_address=None, silence_logs=logging.CRITICAL,
+                                     memory_limit=0, dashboard_address=":0", silence_logs=logging.CRITICAL,
                                      preload=[__name__])
             try:
                 client = d.Client(cluster)
