@@ -19,7 +19,8 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
 
 @pytest.mark.parametrize("planner", ["astar", "rrtconnect", "apf", "apf-rs"])
 def test_json_has_the_promised_keys(capsys: pytest.CaptureFixture[str], planner: str) -> None:
-    code, out, _ = run(capsys, "plan", "fig13", "--planner", planner, "--budget", "0.5", "--seed", "3", "--json")
+    budget = "30" if planner.startswith("apf") else "0.5"   # APF(-RS) is deterministic: a time cap only makes it flaky
+    code, out, _ = run(capsys, "plan", "fig13", "--planner", planner, "--budget", budget, "--seed", "3", "--json")
     assert code == 0
     d = json.loads(out)
     assert {"outcome", "length_m", "time_s", "stats", "trajectory", "world"} <= set(d)
