@@ -1,0 +1,305 @@
+"""Exact range sensors for the continuous world: M positions × R rays in one numba call.
+
+Ray ``k`` of ``R`` points at ``ϑ_k = 2π k / R`` in the world frame (10°·k for the paper's 36),
+measured from +x (east, increasing column) toward +y (increasing row, *south* on the map). A
+reading is the distance from the disc centre to the first obstacle point or map edge along the
+ray, capped at the sensor range.
+
+* Cell worlds: an Amanatides–Woo traversal of the occupancy grid (Amanatides & Woo 1987). Every
+  cell the ray passes through is visited in order; the first obstacle cell (or the first step off
+  the map) ends the ray at the parameter where it entered that cell. Each crossing parameter is
+  recomputed from the origin (no accumulated increments), and a ray through a cell corner visits
+  both side cells at the same parameter, so a ray that only grazes an obstacle's corner reads the
+  corner's distance: nothing is sampled, nothing is missed.
+* Polygon worlds (the London block): every polygon edge (exterior and holes) is put into the
+  bucket of each cell its bounding box touches (a superset of the cells it crosses). The ray walks
+  the cells as above and intersects the edges of each visited cell's bucket; the nearest hit is
+  accepted as soon as it lies no further than the point where the ray leaves the current cell,
+  since every hit up to there lies in a cell already visited. A position inside a building reads
+  the distance to its wall (the env's positions are always free; :meth:`RayCaster.cast` can zero
+  such readings with ``inside_check``).
+
+Each reading also names the obstacle *cell* hit (for the observed map of
+:mod:`learned.observed_map`): the obstacle cell on cell worlds, on polygon worlds the cell just
+beyond the hit point; ``-1`` for the map edge or no hit within range.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from worldgen.continuous import ContinuousWorld
+from worldgen.errors import ParameterError
+
+__all__ = ["RayCaster", "ray_angles", "segment_clear_edges"]
+
+
+def ray_angles(rays: int) -> np.ndarray:
+    """Ray headings ``2π k / rays`` (radians, world frame: from +x toward +y = south)."""
+    return 2.0 * np.pi * np.arange(int(rays)) / int(rays)
+
+
+@njit(cache=True, inline="always")
+def _crossing(o: float, inv: float, i: int) -> float:
+    """Ray parameter where coordinate ``o + t d`` leaves cell index ``i`` (``inv = 1/d``; inf if d = 0)."""
+    if inv > 0.0:
+        return (i + 1 - o) * inv
+    if inv < 0.0:
+        return (i - o) * inv
+    return math.inf
+
+
+@njit(cache=True, inline="always")
+def _inverse(d: float) -> float:
+    return 1.0 / d if d != 0.0 else 0.0
+
+
+@njit(cache=True)
+def _cast_cells(occ, ox, oy, dx, dy, cap):
+    """Amanatides–Woo on ``occ`` (cell units): (distance, hit row, hit col); -1s for edge/no hit."""
+    H, W = occ.shape
+    j = int(math.floor(ox))
+    i = int(math.floor(oy))
+    if i < 0 or i >= H or j < 0 or j >= W:
+        return 0.0, -1, -1
+    if occ[i, j]:
+        return 0.0, i, j
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    ix = _inverse(dx)
+    iy = _inverse(dy)
+    tx = _crossing(ox, ix, j)
+    ty = _crossing(oy, iy, i)
+    while True:
+        if tx <= ty:
+            t = tx
+            j += sx
+            tx = _crossing(ox, ix, j)
+        else:
+            t = ty
+            i += sy
+            ty = _crossing(oy, iy, i)
+        if t >= cap:
+            return cap, -1, -1
+        if i < 0 or i >= H or j < 0 or j >= W:
+            return t, -1, -1
+        if occ[i, j]:
+            return t, i, j
+
+
+@njit(cache=True, inline="always")
+def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by) -> float:
+    """Parameter t >= 0 where the ray o + t d meets segment a-b (inf when it does not)."""
+    ex = bx - ax
+    ey = by - ay
+    den = dx * ey - dy * ex
+    wx = ax - ox
+    wy = ay - oy
+    if den == 0.0:
+        # parallel: a hit only when collinear; the nearer endpoint ahead of the origin
+        if wx * dy - wy * dx != 0.0:
+            return math.inf
+        ta = wx * dx + wy * dy
+        tb = (bx - ox) * dx + (by - oy) * dy
+        if ta < 0.0 and tb < 0.0:
+            return math.inf
+        if ta < 0.0 or tb < 0.0:
+            return 0.0
+        return min(ta, tb)
+    tn = wx * ey - wy * ex
+    un = wx * dy - wy * dx
+    if den < 0.0:
+        den, tn, un = -den, -tn, -un
+    if tn < 0.0 or un < 0.0 or un > den:
+        return math.inf
+    return tn / den
+
+
+@njit(cache=True)
+def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
+    """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col)."""
+    j = int(math.floor(ox))
+    i = int(math.floor(oy))
+    if i < 0 or i >= H or j < 0 or j >= W:
+        return 0.0, -1, -1
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    ix = _inverse(dx)
+    iy = _inverse(dy)
+    tx = _crossing(ox, ix, j)
+    ty = _crossing(oy, iy, i)
+    best = math.inf
+    while True:
+        c = i * W + j
+        for q in range(start[c], start[c + 1]):
+            e = index[q]
+            t = _ray_segment(ox, oy, dx, dy, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3])
+            if t < best:
+                best = t
+        t_exit = min(tx, ty)
+        if best <= t_exit:
+            if best >= cap:
+                return cap, -1, -1
+            hx = ox + (best + 1e-9) * dx
+            hy = oy + (best + 1e-9) * dy
+            return best, min(max(int(math.floor(hy)), 0), H - 1), min(max(int(math.floor(hx)), 0), W - 1)
+        if t_exit >= cap:
+            return cap, -1, -1
+        if tx <= ty:
+            j += sx
+            tx = _crossing(ox, ix, j)
+        else:
+            i += sy
+            ty = _crossing(oy, iy, i)
+        if i < 0 or i >= H or j < 0 or j >= W:
+            return t_exit, -1, -1
+
+
+@njit(cache=True)
+def _cast_batch(mode, occ, start, index, edges, xs, ys, cos_, sin_, cap, dist, hit_r, hit_c):
+    """All rays of all positions (cell units); fills ``dist``/``hit_r``/``hit_c`` (M, R)."""
+    H, W = occ.shape
+    for m in range(xs.shape[0]):
+        for k in range(cos_.shape[0]):
+            if mode == 0:
+                d, r, c = _cast_cells(occ, xs[m], ys[m], cos_[k], sin_[k], cap)
+            else:
+                d, r, c = _cast_edges(start, index, edges, H, W, xs[m], ys[m], cos_[k], sin_[k], cap)
+            dist[m, k] = d
+            hit_r[m, k] = r
+            hit_c[m, k] = c
+
+
+@njit(cache=True, inline="always")
+def _point_segment_d2(px, py, ax, ay, bx, by) -> float:
+    ex = bx - ax
+    ey = by - ay
+    L = ex * ex + ey * ey
+    t = 0.0 if L == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / L, 0.0), 1.0)
+    dx = ax + t * ex - px
+    dy = ay + t * ey - py
+    return dx * dx + dy * dy
+
+
+@njit(cache=True, inline="always")
+def _orient(ax, ay, bx, by, cx, cy) -> float:
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+@njit(cache=True)
+def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
+    """Squared distance between segments a-b and c-d (0 when they cross or touch)."""
+    o1 = _orient(ax, ay, bx, by, cx, cy)
+    o2 = _orient(ax, ay, bx, by, dx, dy)
+    o3 = _orient(cx, cy, dx, dy, ax, ay)
+    o4 = _orient(cx, cy, dx, dy, bx, by)
+    if ((o1 > 0 and o2 < 0) or (o1 < 0 and o2 > 0)) and ((o3 > 0 and o4 < 0) or (o3 < 0 and o4 > 0)):
+        return 0.0
+    return min(min(_point_segment_d2(ax, ay, cx, cy, dx, dy), _point_segment_d2(bx, by, cx, cy, dx, dy)),
+               min(_point_segment_d2(cx, cy, ax, ay, bx, by), _point_segment_d2(dx, dy, ax, ay, bx, by)))
+
+
+@njit(cache=True)
+def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
+    """Exact test (cell units) that the disc of radius ``r > 0`` moving along a-b stays at least
+    ``r`` from every bucketed polygon edge and inside the map frame.
+
+    A free start point (outside every polygon) whose segment never comes within ``r`` of an edge
+    cannot enter a polygon, so the edges decide. Every edge point within ``r`` of the segment lies
+    in a cell of the segment's bounding box grown by ``r``, whose buckets are scanned.
+    """
+    if min(ax, bx) < r or min(ay, by) < r or max(ax, bx) > W - r or max(ay, by) > H - r:
+        return False
+    r2 = r * r
+    c0 = max(int(math.floor(min(ax, bx) - r)), 0)
+    c1 = min(int(math.floor(max(ax, bx) + r)), W - 1)
+    r0 = max(int(math.floor(min(ay, by) - r)), 0)
+    r1 = min(int(math.floor(max(ay, by) + r)), H - 1)
+    for i in range(r0, r1 + 1):
+        for j in range(c0, c1 + 1):
+            c = i * W + j
+            for q in range(start[c], start[c + 1]):
+                e = index[q]
+                if _segment_segment_d2(ax, ay, bx, by, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]) < r2:
+                    return False
+    return True
+
+
+def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polygon edges in cell units (E, 4) and their cell buckets as CSR (start (H·W+1,), index)."""
+    s = cw.cell_size
+    H, W = cw.world.shape
+    segs = []
+    for poly in cw.polygons:
+        for ring in [poly.exterior, *poly.interiors]:
+            p = np.asarray(ring.coords)[:, :2] / s
+            segs.append(np.column_stack([p[:-1], p[1:]]))
+    edges = np.ascontiguousarray(np.concatenate(segs) if segs else np.zeros((0, 4)))
+    eps = 1e-9
+    c0 = np.clip(np.floor(np.minimum(edges[:, 0], edges[:, 2]) - eps), 0, W - 1).astype(np.int64)
+    c1 = np.clip(np.floor(np.maximum(edges[:, 0], edges[:, 2]) + eps), 0, W - 1).astype(np.int64)
+    r0 = np.clip(np.floor(np.minimum(edges[:, 1], edges[:, 3]) - eps), 0, H - 1).astype(np.int64)
+    r1 = np.clip(np.floor(np.maximum(edges[:, 1], edges[:, 3]) + eps), 0, H - 1).astype(np.int64)
+    cells, owner = [], []
+    for e, (a, b, c, d) in enumerate(zip(r0.tolist(), r1.tolist(), c0.tolist(), c1.tolist())):
+        rr, cc = np.mgrid[a:b + 1, c:d + 1]
+        cells.append((rr * W + cc).ravel())
+        owner.append(np.full(rr.size, e, dtype=np.int64))
+    flat = np.concatenate(cells) if cells else np.zeros(0, np.int64)
+    own = np.concatenate(owner) if owner else np.zeros(0, np.int64)
+    order = np.argsort(flat, kind="stable")
+    start = np.zeros(H * W + 1, dtype=np.int64)
+    np.add.at(start, flat + 1, 1)
+    return edges, np.cumsum(start), np.ascontiguousarray(own[order])
+
+
+class RayCaster:
+    """Range sensors of one continuous world: ``rays`` rays capped at ``sensor_range`` metres."""
+
+    def __init__(self, cw: ContinuousWorld, rays: int = 36, sensor_range: float = 6.0) -> None:
+        if int(rays) < 1:
+            raise ParameterError(f"number of rays must be at least 1, got {rays!r}")
+        if not (np.isfinite(sensor_range) and sensor_range > 0):
+            raise ParameterError(f"sensor range must be a positive number of metres, got {sensor_range!r}")
+        self.cw = cw
+        self.rays = int(rays)
+        self.sensor_range = float(sensor_range)
+        self.angles = ray_angles(self.rays)
+        self._cos = np.ascontiguousarray(np.cos(self.angles))
+        self._sin = np.ascontiguousarray(np.sin(self.angles))
+        H, W = cw.world.shape
+        self.shape = (H, W)
+        if cw.from_cells:
+            self._mode = 0
+            self._occ = np.ascontiguousarray(cw.world.occ)
+            self._edges = np.zeros((0, 4))
+            self._start = np.zeros(H * W + 1, dtype=np.int64)
+            self._index = np.zeros(0, dtype=np.int64)
+        else:
+            self._mode = 1
+            self._occ = np.zeros((H, W), dtype=bool)
+            self._edges, self._start, self._index = _edge_buckets(cw)
+        self.cast(np.array([[cw.width / 2, cw.height / 2]]))  # compile / load the kernel now
+
+    def cast(self, xy: np.ndarray, inside_check: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Readings (M, R) in metres and the hit cells (M, R, 2) ``(row, col)``, -1 for none.
+
+        ``xy`` (M, 2) metres. ``inside_check`` zeroes the readings of positions inside an obstacle
+        (exact test; only polygon worlds need it, cell worlds read 0 there anyway).
+        """
+        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        s = self.cw.cell_size
+        M = len(p)
+        dist = np.empty((M, self.rays))
+        hr = np.empty((M, self.rays), dtype=np.int64)
+        hc = np.empty((M, self.rays), dtype=np.int64)
+        _cast_batch(self._mode, self._occ, self._start, self._index, self._edges,
+                    np.ascontiguousarray(p[:, 0] / s), np.ascontiguousarray(p[:, 1] / s),
+                    self._cos, self._sin, self.sensor_range / s, dist, hr, hc)
+        dist *= s
+        if inside_check and self._mode == 1 and self.cw.polygons:
+            inside = self.cw.clearance_exact(p) <= 0.0
+            dist[inside] = 0.0
+        return dist, np.stack([hr, hc], axis=-1)

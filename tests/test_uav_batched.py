@@ -1,0 +1,96 @@
+"""The batched continuous world equals M single envs; the observed map equals a full segmentation."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learned.batched_uav import BatchedUAVEnv
+from learned.observed_map import ObservedMaps
+from learned.rewards import RewardConfig
+from learned.uav_geometry import RayCaster
+from learned.uavenv import UAVConfig, UAVNavEnv
+from worldgen.continuous import ContinuousWorld
+from worldgen.errors import ParameterError
+from worldgen.registry import load_world
+from worldgen.segmentation import SegmentationParams, segment
+
+
+@pytest.mark.parametrize("name, cfg", [
+    ("fig13", UAVConfig(reward=RewardConfig(reading="potential", rs="hard"), map="observed", step_cap=20)),
+    ("env1", UAVConfig(reward=RewardConfig(reading="literal", rs="soft"), crash="refuse", step_cap=15)),
+    ("london", UAVConfig(reward=RewardConfig(model="traditional"), step_cap=12)),
+])
+def test_batched_equals_single_envs(name, cfg):
+    M, T = 4, 40
+    batch = BatchedUAVEnv(name, M, cfg, seeds=range(10, 10 + M))
+    singles = [UAVNavEnv(name, config=cfg) for _ in range(M)]
+    obs = batch.reset()
+    for m, env in enumerate(singles):
+        o, _ = env.reset(seed=m)
+        np.testing.assert_array_equal(obs[m], o)
+    rng = np.random.default_rng(5)
+    ends = 0
+    for _ in range(T):
+        # mostly toward the goal, so that episodes also reach, crash and truncate
+        acts = batch.sample_actions()
+        acts[:, 1] = np.where(rng.random(M) < 0.5, acts[:, 1], np.arctan2(*(batch.core.goal_xy - batch.core.pos).T[::-1]))
+        st = batch.step(acts)
+        for m, env in enumerate(singles):
+            o, r, term, trunc, info = env.step(acts[m])
+            np.testing.assert_array_equal(st.next_obs[m], o)
+            assert st.reward[m] == r and st.terminated[m] == term and st.truncated[m] == trunc
+            assert st.crashed[m] == info["crashed"] and st.reached[m] == info["reached"]
+            if term or trunc:
+                ends += 1
+                o, _ = env.reset()
+                np.testing.assert_array_equal(st.obs[m], o)
+    assert ends > 0
+    assert (batch.episodes > 0).any()
+
+
+def test_seeds_give_each_agent_its_own_action_stream():
+    a = BatchedUAVEnv("fig13", 3, seeds=[1, 2, 1]).sample_actions()
+    assert (a[0] == a[2]).all() and not (a[0] == a[1]).all()
+    with pytest.raises(ParameterError):
+        BatchedUAVEnv("fig13", 3, seeds=[1, 2])
+    with pytest.raises(ParameterError):
+        BatchedUAVEnv("fig13", 0)
+
+
+@pytest.mark.parametrize("name, region, parts", [("fig13", 6, 2), ("env1", 6, 2), ("env1", 5, 1), ("london", 6, 2)])
+def test_incremental_observed_segmentation_equals_full_recompute(name, region, parts):
+    w = load_world(name)
+    rc = RayCaster(ContinuousWorld.from_world(w), 36, 6 * w.cell_size)
+    params = SegmentationParams(region, parts)
+    om = ObservedMaps(w.occ, params, w.goal, 3)
+    empty = segment(np.zeros(w.shape, dtype=bool), params, goal=w.goal)
+    assert (om.table[0] == empty.table).all() and (om.multiplier[0] == empty.multiplier(w.goal)).all()
+    free = np.argwhere(~w.occ)
+    rng = np.random.default_rng(2)
+    redone = 0
+    for _ in range(12):
+        cells = free[rng.integers(len(free), size=3)]
+        _, hits = rc.cast((cells[:, ::-1] + 0.5) * w.cell_size)
+        redone += om.observe(hits)
+    assert redone > 0
+    for m in range(3):
+        assert not (om.occ[m] & ~w.occ).any()          # the observed map is a sub-map of the true one
+        full = segment(om.occ[m], params, goal=w.goal)
+        np.testing.assert_array_equal(om.table[m], full.table)
+        np.testing.assert_array_equal(om.multiplier[m], full.multiplier(w.goal))
+    om.reset(np.array([True, False, False]))
+    assert not om.occ[0].any() and om.occ[1].any()
+
+
+def test_observed_map_mode_sees_walls_and_changes_the_rs_reward():
+    w = load_world("fig13")
+    cfg = RewardConfig(rs="hard")
+    env = UAVNavEnv(w, map="observed", reward=cfg)
+    env.reset()
+    obs_map = env.core.observed
+    assert obs_map.occ[0].sum() > 0
+    assert not (obs_map.occ[0] & ~w.occ).any()
+    known = UAVNavEnv(w, reward=cfg)
+    known.reset()
+    # with only a few walls seen, more cells keep multiplier 1 than on the true map
+    assert obs_map.multiplier[0].sum() > known.core.reward.known_multiplier.sum()
