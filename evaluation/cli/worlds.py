@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-WORLD_SUBCOMMAND_MODULES = ("worlds_core", "worlds_analysis")
+WORLD_SUBCOMMAND_MODULES = ("worlds_core", "worlds_analysis", "worlds_sense")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,0 +1,146 @@
+"""Stable-Baselines3 TD3 on the continuous world: the proof that it can be learned, and the
+feed-forward reference the toolkit's own DDPG must match.
+
+Settings (SB3's TD3 defaults unless listed): feed-forward actor and critics ``net_arch`` 2 × 64
+ReLU (2 × 256 did not reach the goal in 16k steps in the previous attempt's runs), Gaussian action
+noise σ = 0.1 in SB3's normalised action space (the SB3 documentation's TD3 example), mini-batch
+100 (the TD3 paper's; SB3's 256 costs 2.5× per update on this CPU), γ = the
+reward's γ (0.95, paper Table 4; the potential reading needs the learner's γ), 1000 uniformly
+random warm-up steps, one gradient step per environment step, policy delay 2, CPU, one thread.
+The env is :class:`learned.uavenv.UAVNavEnv` with the paper's episode rules (crash ends the
+episode, step cap 2 (H + W)).
+
+Evaluation: one deterministic rollout of the trained actor from the start: ``reached``,
+``crashed`` or ``trapped`` (neither within the step cap: the deterministic policy in a
+deterministic world hovers or loops). Training episodes that ended at the goal are counted too
+(a trap rate means something only where exploration finds the goal at all, DESIGN.md).
+Nothing is saved but the figures (no model files).
+
+Run: ``nice -n 10 python -m learned.sb3_td3 --world trap:size=12,traps=0,walls=0 --world fig13
+--seeds 5 --steps 24000 -o /tmp/td3.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import numpy as np
+import torch
+
+from worldgen.errors import ParameterError
+
+from .rewards import RewardConfig
+from .uavenv import UAVConfig, UAVNavEnv
+
+#: The two rewards of the learnability proof: traditional, and cumulative under the potential reading.
+REWARDS = {"traditional": RewardConfig(model="traditional"),
+           "cumulative-potential": RewardConfig(model="cumulative", reading="potential")}
+
+
+@dataclass
+class TD3Run:
+    """One trained agent: its greedy outcome and training counts."""
+
+    world: str
+    reward: str
+    seed: int
+    outcome: str
+    eval_steps: int
+    train_steps: int
+    train_episodes: int
+    train_reached: int
+    train_crashed: int
+    wall_s: float
+
+
+def rollout(model: Any, env: UAVNavEnv) -> tuple[str, int, np.ndarray]:
+    """Deterministic rollout: (outcome, steps, trajectory (K, 2) metres)."""
+    obs, info = env.reset()
+    traj = [info["position"]]
+    while True:
+        act, _ = model.predict(obs, deterministic=True)
+        obs, _, term, trunc, info = env.step(act)
+        traj.append(info["position"])
+        if info["reached"]:
+            return "reached", info["steps"], np.asarray(traj)
+        if info["crashed"] and term:
+            return "crashed", info["steps"], np.asarray(traj)
+        if term or trunc:
+            return "trapped", info["steps"], np.asarray(traj)
+
+
+def train_td3(world: str, reward: str, seed: int, steps: int = 24000, net: tuple[int, ...] = (64, 64),
+              config: UAVConfig | None = None, sigma: float = 0.1, learning_starts: int = 1000,
+              batch_size: int = 100) -> tuple[Any, TD3Run]:
+    """Train one SB3 TD3 agent for ``steps`` environment steps; returns (model, run)."""
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    if reward not in REWARDS:
+        raise ParameterError(f"unknown reward {reward!r}; expected one of {', '.join(REWARDS)}")
+    if int(steps) < 1:
+        raise ParameterError(f"steps must be a positive integer, got {steps!r}")
+    torch.set_num_threads(1)
+    rcfg = REWARDS[reward]
+    cfg = replace(config or UAVConfig(), reward=rcfg)
+    env = UAVNavEnv(world, config=cfg)
+    counts = {"episodes": 0, "reached": 0, "crashed": 0}
+
+    class _Count(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.locals["dones"][0]:
+                info = self.locals["infos"][0]
+                counts["episodes"] += 1
+                counts["reached"] += bool(info.get("reached"))
+                counts["crashed"] += bool(info.get("crashed"))
+            return True
+
+    noise = NormalActionNoise(np.zeros(2), sigma * np.ones(2))
+    model = TD3("MlpPolicy", env, gamma=rcfg.gamma, action_noise=noise, learning_starts=int(learning_starts),
+                batch_size=int(batch_size), policy_kwargs={"net_arch": list(net)}, seed=int(seed), device="cpu", verbose=0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=int(steps), callback=_Count())
+    wall = time.perf_counter() - t0
+    outcome, n, _ = rollout(model, UAVNavEnv(world, config=cfg))
+    return model, TD3Run(world, reward, int(seed), outcome, int(n), int(steps), counts["episodes"],
+                         counts["reached"], counts["crashed"], wall)
+
+
+def summary(runs: list[TD3Run]) -> dict[str, dict[str, int]]:
+    """reached / crashed / trapped counts per (world, reward)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in runs:
+        row = out.setdefault(f"{r.world} | {r.reward}", {"reached": 0, "crashed": 0, "trapped": 0})
+        row[r.outcome] += 1
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="SB3 TD3 on trapbench/UAVNav-v0 (learnability proof)")
+    p.add_argument("--world", action="append", required=True, help="world name (repeatable)")
+    p.add_argument("--reward", action="append", choices=sorted(REWARDS), help="reward (repeatable; default both)")
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--steps", type=int, default=24000)
+    p.add_argument("--batch-size", type=int, default=100)
+    p.add_argument("-o", "--output", help="JSON file for the runs (written after every run)")
+    args = p.parse_args(argv)
+    runs: list[TD3Run] = []
+    for seed in range(args.seeds):          # seeds outermost: an interrupted sweep stays balanced
+        for world in args.world:
+            for reward in args.reward or list(REWARDS):
+                _, run = train_td3(world, reward, seed, args.steps, batch_size=args.batch_size)
+                runs.append(run)
+                print(json.dumps(asdict(run)), flush=True)
+                if args.output:
+                    with open(args.output, "w") as f:
+                        json.dump({"runs": [asdict(r) for r in runs], "summary": summary(runs)}, f, indent=1)
+    print(json.dumps(summary(runs), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
