@@ -124,12 +124,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--world", action="append", required=True, help="world name (repeatable)")
     p.add_argument("--reward", action="append", choices=sorted(REWARDS), help="reward (repeatable; default both)")
     p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
     p.add_argument("--steps", type=int, default=24000)
     p.add_argument("--batch-size", type=int, default=100)
     p.add_argument("-o", "--output", help="JSON file for the runs (written after every run)")
     args = p.parse_args(argv)
     runs: list[TD3Run] = []
-    for seed in range(args.seeds):          # seeds outermost: an interrupted sweep stays balanced
+    for seed in range(args.first_seed, args.first_seed + args.seeds):  # seeds outermost: an interrupted sweep stays balanced
         for world in args.world:
             for reward in args.reward or list(REWARDS):
                 _, run = train_td3(world, reward, seed, args.steps, batch_size=args.batch_size)
