@@ -4,8 +4,8 @@ Run: ``nice -n 10 python benchmarks/continuous.py [--agents 100] [--steps 200] [
 
 * the batched step of ``--agents`` UAVs with 36 rays on env1 (26×26) and the London block, map
   known and observed (RS hard, potential reading): ms per step for all agents — target ≤ 1 ms on
-  one core — beside the same agents stepped as that many single gymnasium envs (the per-agent
-  Python loop the batched form replaces);
+  one core — beside the same agents stepped as single gymnasium envs (the per-agent Python loop
+  the batched form replaces; 10 envs stepped, scaled to all agents);
 * the ray casting alone (agents × 36 rays) beside sampled ray marching in numpy at a 0.05-cell step
   (the inexact alternative the exact traversal replaces);
 * single-env gymnasium steps per second on fig13, env1 and london;
@@ -13,8 +13,9 @@ Run: ``nice -n 10 python benchmarks/continuous.py [--agents 100] [--steps 200] [
   the same observed map.
 
 Actions are uniform random per agent (seeded), so agents crash and restart often: resets are
-included. Times are the best of ``--repeat`` runs (wall clock); on a shared machine they are
-noisy, read them as upper bounds.
+included. Times are the best of ``--repeat`` runs in CPU time of this process
+(``time.process_time``: on a machine shared with other work wall time mostly measures the queue;
+everything here is single-threaded); still noisy on a shared machine, read them as upper bounds.
 """
 from __future__ import annotations
 
@@ -33,14 +34,16 @@ from learned.uavenv import UAVConfig, UAVNavEnv  # noqa: E402
 from worldgen.segmentation import segment  # noqa: E402
 
 RS_CFG = RewardConfig(reading="potential", rs="hard")
+REF_ENVS = 10  # single envs actually stepped for the per-agent-loop reference (scaled to all agents)
 
 
 def best(fn, repeat: int) -> float:
+    """Best CPU time of this process over ``repeat`` runs (seconds; everything here is single-threaded)."""
     ts = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(time.process_time() - t)
     return min(ts)
 
 
@@ -69,10 +72,11 @@ def batched(name: str, mp: str, agents: int, steps: int, repeat: int) -> tuple[f
 
     run()
     ms = best(run, repeat) / steps * 1e3
-    singles = [UAVNavEnv(name, config=UAVConfig(map=mp, reward=RS_CFG)) for _ in range(agents)]
+    k = min(agents, REF_ENVS)
+    singles = [UAVNavEnv(name, config=UAVConfig(map=mp, reward=RS_CFG)) for _ in range(k)]
     for e in singles:
         e.reset()
-    n_ref = max(5, steps // 10)
+    n_ref = max(5, steps // 4)
 
     def run_ref() -> None:
         for a in acts[:n_ref]:
@@ -81,14 +85,14 @@ def batched(name: str, mp: str, agents: int, steps: int, repeat: int) -> tuple[f
                 if term or trunc:
                     e.reset()
 
-    ref = best(run_ref, 1) / n_ref * 1e3
+    ref = best(run_ref, 1) / n_ref * 1e3 * agents / k
     return ms, ref
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--agents", type=int, default=100)
-    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--steps", type=int, default=100)
     p.add_argument("--repeat", type=int, default=3)
     a = p.parse_args()
     M = a.agents
@@ -97,7 +101,8 @@ def main() -> None:
     for name in ("env1", "london"):
         for mp in ("known", "observed"):
             ms, ref = batched(name, mp, M, a.steps, a.repeat)
-            print(f"  {name:7s} map={mp:8s} {ms:7.3f} ms   ({M} single envs: {ref:7.2f} ms, {ref / ms:5.1f}x)")
+            print(f"  {name:7s} map={mp:8s} {ms:7.3f} ms   ({M} single envs, scaled from {min(M, REF_ENVS)}: "
+                  f"{ref:7.2f} ms, {ref / ms:5.1f}x)", flush=True)
 
     print(f"ray casting alone, {M} positions x 36 rays (ms)")
     for name in ("env1", "london"):
@@ -111,7 +116,8 @@ def main() -> None:
         s = core.world.cell_size
         ref = best(lambda: marching(core.world.occ, xy / s, core.rays.angles, core.sensor_range / s), a.repeat) * 1e3
         kind = "exact traversal" if core.cw.from_cells else "exact bucketed edges"
-        print(f"  {name:7s} {kind:21s} {t:7.3f} ms   (sampled marching at 0.05 cell on the raster: {ref:7.2f} ms)")
+        print(f"  {name:7s} {kind:21s} {t:7.3f} ms   (sampled marching at 0.05 cell on the raster: {ref:7.2f} ms)",
+              flush=True)
 
     print("single gymnasium env (steps per second, random actions, resets included)")
     for name in ("fig13", "env1", "london"):
@@ -126,7 +132,7 @@ def main() -> None:
                 if term or trunc:
                     env.reset()
 
-        print(f"  {name:7s} {len(acts) / best(run, a.repeat):8.0f} steps/s")
+        print(f"  {name:7s} {len(acts) / best(run, a.repeat):8.0f} steps/s", flush=True)
 
     print("observed-map update (us per recomputed region; target <= 1000 us)")
     for name in ("env1", "london"):
@@ -142,14 +148,14 @@ def main() -> None:
         om.reset(np.ones(M, dtype=bool))
         om.observe(batches[0])
         om.reset(np.ones(M, dtype=bool))
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         redone = sum(om.observe(h) for h in batches)
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         full = best(lambda: segment(om.occ[0], RS_CFG.segmentation, goal=core.world.goal).multiplier(core.world.goal),
                     a.repeat)
         K = om.table.shape[1]
         print(f"  {name:7s} {dt / max(redone, 1) * 1e6:7.2f} us/region over {redone} regions "
-              f"(one full segmentation of a {K}-region observed map: {full * 1e3:6.2f} ms)")
+              f"(one full segmentation of a {K}-region observed map: {full * 1e3:6.2f} ms)", flush=True)
 
 
 if __name__ == "__main__":

@@ -56,6 +56,14 @@ def _inverse(d: float) -> float:
     return 1.0 / d if d != 0.0 else 0.0
 
 
+@njit(cache=True, inline="always")
+def _walk_start(ox, oy, dx, dy, i, j):
+    """Steps, inverse direction and first crossing parameters of a ray starting in cell (i, j)."""
+    ix = _inverse(dx)
+    iy = _inverse(dy)
+    return (1 if dx > 0 else -1), (1 if dy > 0 else -1), ix, iy, _crossing(ox, ix, j), _crossing(oy, iy, i)
+
+
 @njit(cache=True)
 def _cast_cells(occ, ox, oy, dx, dy, cap):
     """Amanatides–Woo on ``occ`` (cell units): (distance, hit row, hit col); -1s for edge/no hit."""
@@ -66,12 +74,7 @@ def _cast_cells(occ, ox, oy, dx, dy, cap):
         return 0.0, -1, -1
     if occ[i, j]:
         return 0.0, i, j
-    sx = 1 if dx > 0 else -1
-    sy = 1 if dy > 0 else -1
-    ix = _inverse(dx)
-    iy = _inverse(dy)
-    tx = _crossing(ox, ix, j)
-    ty = _crossing(oy, iy, i)
+    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
     while True:
         if tx <= ty:
             t = tx
@@ -124,12 +127,7 @@ def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
     i = int(math.floor(oy))
     if i < 0 or i >= H or j < 0 or j >= W:
         return 0.0, -1, -1
-    sx = 1 if dx > 0 else -1
-    sy = 1 if dy > 0 else -1
-    ix = _inverse(dx)
-    iy = _inverse(dy)
-    tx = _crossing(ox, ix, j)
-    ty = _crossing(oy, iy, i)
+    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
     best = math.inf
     while True:
         c = i * W + j
