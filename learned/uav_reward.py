@@ -112,8 +112,9 @@ class UAVReward:
         s = self.world.cell_size
         H, W = self.world.shape
         p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        return (np.clip(np.floor(p[:, 1] / s).astype(np.int64), 0, H - 1),
-                np.clip(np.floor(p[:, 0] / s).astype(np.int64), 0, W - 1))
+        r = np.minimum(np.maximum((p[:, 1] / s).astype(np.int64), 0), H - 1)  # truncation = floor once clipped
+        c = np.minimum(np.maximum((p[:, 0] / s).astype(np.int64), 0), W - 1)
+        return r, c
 
     def value(self, xy: np.ndarray, multiplier: np.ndarray | None = None) -> np.ndarray:
         """R after RS at positions (K, 2) metres; ``multiplier`` the per-position RS multiplier (K,)

@@ -219,7 +219,7 @@ class UAVCore:
         out = np.empty((self.agents, self.obs_dim), dtype=np.float32)
         out[:, : self.config.rays] = np.minimum(self.readings / self.sensor_range, 1.0)
         out[:, -4] = self.speed / self.v_max
-        out[:, -3:-1] = np.clip(self.pos / self._scale, 0.0, 1.0)
+        out[:, -3:-1] = self.pos / self._scale  # positions are inside the map
         out[:, -1] = z
         return out
 
@@ -259,7 +259,8 @@ class UAVCore:
         a = np.asarray(actions, dtype=np.float64).reshape(self.agents, 2)
         if not np.isfinite(a).all():
             raise ParameterError("actions must be finite numbers [v, heading]")
-        return np.clip(a[:, 0], 0.0, self.v_max), np.clip(a[:, 1], -np.pi, np.pi)
+        # np.minimum/np.maximum: np.clip's scalar-bound overhead is several times theirs
+        return (np.minimum(np.maximum(a[:, 0], 0.0), self.v_max), np.minimum(np.maximum(a[:, 1], -np.pi), np.pi))
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """Move every agent one step (no resets); returns reward, crashed, reached, terminated, truncated."""

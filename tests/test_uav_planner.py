@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from evaluation.harness import recheck, world_context
 from learned.uav_planner import ContinuousAgentPlanner
@@ -49,3 +50,25 @@ def test_refused_crashes_keep_flying_until_the_cap():
     res = ContinuousAgentPlanner(Greedy(ctx), "greedy", UAVConfig(crash="refuse")).plan(ctx.world)
     assert res.outcome is Outcome.CRASHED
     assert res.stats["crash_mode"] == "refuse"
+
+
+def test_td3_runner_refuses_bad_input():
+    from learned.sb3_td3 import train_td3
+    from worldgen.errors import ParameterError
+
+    with pytest.raises(ParameterError):
+        train_td3(OPEN, "shaped", 0, steps=10)
+    with pytest.raises(ParameterError):
+        train_td3(OPEN, "traditional", 0, steps=0)
+
+
+@pytest.mark.slow
+def test_a_short_td3_run_plans_through_the_adapter():
+    from learned.sb3_td3 import train_td3
+
+    model, run = train_td3(OPEN, "cumulative-potential", 0, steps=300, learning_starts=100)
+    assert run.outcome in ("reached", "crashed", "trapped") and run.train_steps == 300
+    ctx = world_context(OPEN)
+    res = ContinuousAgentPlanner(model, "sb3-td3").plan(ctx.world)
+    assert res.outcome.value == run.outcome
+    assert recheck(ctx, res)[0] is res.outcome or res.outcome is Outcome.CRASHED
