@@ -12,7 +12,8 @@ ray, capped at the sensor range.
   both side cells at the same parameter, so a ray that only grazes an obstacle's corner reads the
   corner's distance: nothing is sampled, nothing is missed.
 * Polygon worlds (the London block): every polygon edge (exterior and holes) is put into the
-  bucket of each cell its bounding box touches (a superset of the cells it crosses). The ray walks
+  bucket of each cell whose closed square (grown by 1e-9 cell) it meets, so the cell holding any
+  point of the edge has it in its bucket. The ray walks
   the cells as above and intersects the edges of each visited cell's bucket; the nearest hit is
   accepted as soon as it lies no further than the point where the ray leaves the current cell,
   since every hit up to there lies in a cell already visited. A position inside a building reads
@@ -28,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 from numba import njit
 
 from worldgen.continuous import ContinuousWorld
@@ -226,7 +228,11 @@ def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
 
 
 def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Polygon edges in cell units (E, 4) and their cell buckets as CSR (start (H·W+1,), index)."""
+    """Polygon edges in cell units (E, 4) and their cell buckets as CSR (start (H·W+1,), index).
+
+    Candidates are the cells of each edge's bounding box; shapely keeps those the edge meets
+    (about half of them on the London block, whose edges run at every angle).
+    """
     s = cw.cell_size
     H, W = cw.world.shape
     segs = []
@@ -247,6 +253,12 @@ def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarr
         owner.append(np.full(rr.size, e, dtype=np.int64))
     flat = np.concatenate(cells) if cells else np.zeros(0, np.int64)
     own = np.concatenate(owner) if owner else np.zeros(0, np.int64)
+    # keep the bounding-box cells whose closed square (grown by eps) the edge really meets
+    rr, cc = np.divmod(flat, W)
+    squares = shapely.box(cc - eps, rr - eps, cc + 1 + eps, rr + 1 + eps)
+    lines = shapely.linestrings(edges[own].reshape(-1, 2, 2))
+    keep = shapely.intersects(squares, lines)
+    flat, own = flat[keep], own[keep]
     order = np.argsort(flat, kind="stable")
     start = np.zeros(H * W + 1, dtype=np.int64)
     np.add.at(start, flat + 1, 1)
