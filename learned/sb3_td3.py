@@ -17,7 +17,7 @@ deterministic world hovers or loops). Training episodes that ended at the goal a
 Nothing is saved but the figures (no model files).
 
 Run: ``nice -n 10 python -m learned.sb3_td3 --world trap:size=12,traps=0,walls=0 --world fig13
---seeds 5 --steps 24000 -o /tmp/td3.json``.
+--seeds 5 --steps 24000 -o td3.json``.
 """
 from __future__ import annotations
 
