@@ -10,6 +10,8 @@ import pytest
 from evaluation.cli.main import main
 from worldgen.names import did_you_mean, fold_case
 
+from subproc import default_sigint
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -139,7 +141,7 @@ def test_scen_interrupted_exits_130_without_traceback(movingai_dir, sig, delay) 
 
     m = movingai_dir / "London_0_1024.map"
     proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli.main", "scen", str(m), f"{m}.scen"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     time.sleep(delay)
     proc.send_signal(getattr(signal, sig))
     _, err = proc.communicate(timeout=120)

@@ -17,6 +17,8 @@ from evaluation.experiment import parse_experiment, validate
 from evaluation.runner import pending_work, run_experiment
 from evaluation.store import Store
 
+from subproc import default_sigint
+
 HERE = Path(__file__).resolve().parent
 
 EXP = """
@@ -150,7 +152,7 @@ def start_run(tmp_path: Path, text: str, *extra: str, min_rows: int = 3) -> tupl
     cmd = [sys.executable, "-m", "evaluation.cli.main", "run", str(exp_file), "--db", str(db), "--no-report", "--quiet",
            *extra]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=default_sigint)
     deadline = time.time() + 180
     while _count(db) < min_rows and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
