@@ -35,7 +35,7 @@ def _report(args: argparse.Namespace) -> int:
 
     if not Path(args.db).is_file():
         raise FileFormatError(args.db, None, "results store not found (run `trapbench run` first)")
-    with Store(args.db) as store:
+    with Store(args.db, read_only=True) as store:   # a report never writes (nor migrates) its store
         exps = store.experiments()
         if args.list:
             for e in exps:
