@@ -178,7 +178,7 @@ class DQNBackend(GridAgentBackend):
     def _evaluate(self, res: Any, dynamics: Any) -> Any:
         from learned.dqn import evaluate_greedy
 
-        return evaluate_greedy(res.params, res.config.head, res.config.step_cap, dynamics)
+        return evaluate_greedy(res.params, res.config.head, res.config.step_cap, dynamics, res.config.inputs)
 
 
 class QLearningBackend(GridAgentBackend):

@@ -86,7 +86,7 @@ def load_agents(path: str | Path) -> AgentBundle:
         shape = tuple(int(x) for x in world["shape"])
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(path, None, f"incomplete agents file: {exc}") from exc
-    width = observation_width(d.get("reward_config"))
+    width = observation_width(d.get("reward_config"), shape, cfg.inputs)
     sizes = layer_sizes(cfg.head, cfg.hidden, width)
     expect = []
     for a, b in zip(sizes[:-1], sizes[1:]):

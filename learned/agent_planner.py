@@ -49,7 +49,7 @@ class GridAgentPlanner:
         cap = budget.steps if budget.steps is not None else (b.config.step_cap or 2 * sum(world.shape))
         dynamics = grid_dynamics(world, reward_config=b.reward_config)
         t0 = time.perf_counter()
-        policy = greedy_policy(self.params, b.config.head, torch.from_numpy(dynamics.observations()))
+        policy = greedy_policy(self.params, b.config.head, torch.from_numpy(dynamics.observations(b.config.inputs)))
         roll = greedy_rollout(dynamics, policy, 1, int(cap))
         elapsed = time.perf_counter() - t0
         outcome = roll.outcomes[0]

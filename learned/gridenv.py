@@ -71,6 +71,10 @@ MOVE_DXDY = np.array([(dc, dr) for dr, dc in MOVES], dtype=np.float32)
 
 CrashMode = Literal["end", "refuse"]
 StartMode = Literal["fixed", "random"]
+#: The agent's position input: ``position`` = ``[x, y]`` centred in (−1, 1) (the paper's normalised
+#: position); ``rowcol`` = one-hot row and one-hot column (H + W inputs; see :func:`input_table`).
+Inputs = Literal["position", "rowcol"]
+INPUTS = ("position", "rowcol")
 
 
 def default_step_cap(world: World) -> int:
@@ -114,6 +118,32 @@ def position_table(shape: tuple[int, int]) -> np.ndarray:
     h, w = shape
     rows, cols = np.divmod(np.arange(h * w), w)
     return np.column_stack([2.0 * (cols + 0.5) / w - 1.0, 2.0 * (rows + 0.5) / h - 1.0]).astype(np.float32)
+
+
+def input_table(shape: tuple[int, int], inputs: str = "position") -> np.ndarray:
+    """(H·W, width) float32 table of the agent's position input, indexed by flat cell.
+
+    ``position``: :func:`position_table`. ``rowcol``: a one-hot row (H values) after a one-hot
+    column (W values). With it the first layer adds a learned vector per row and per column, so
+    the network can carve a wall's edge between two neighbouring cells, which a 2-input ReLU net
+    fits poorly (measured: DDQN, traditional reward, env1, competent setting, 10 agents: 10/10
+    reached with ``rowcol``, against 11/50 with ``position``; docs/dqn.md). Still no map
+    information: a row and a column index, the position in another code."""
+    if inputs == "position":
+        return position_table(shape)
+    if inputs != "rowcol":
+        raise ParameterError(f"unknown inputs {inputs!r}; known: {', '.join(INPUTS)}")
+    h, w = shape
+    rows, cols = np.divmod(np.arange(h * w), w)
+    out = np.zeros((h * w, w + h), dtype=np.float32)
+    out[np.arange(h * w), cols] = 1.0
+    out[np.arange(h * w), w + rows] = 1.0
+    return out
+
+
+def input_width(shape: tuple[int, int], inputs: str = "position") -> int:
+    """Width of :func:`input_table` (2, or H + W for ``rowcol``)."""
+    return 2 if inputs == "position" else int(shape[0]) + int(shape[1])
 
 
 @dataclass(frozen=True)
@@ -200,7 +230,11 @@ class GridDynamics:
     @property
     def obs_dim(self) -> int:
         """Observation width: 2 (``[x, y]``), 3 with the entry border (``[x, y, j_norm]``)."""
-        return 2 if self.entry is None else 3
+        return self.observation_width()
+
+    def observation_width(self, inputs: str = "position") -> int:
+        """Observation width with the position input ``inputs``, plus 1 under the entry reading."""
+        return input_width(self.shape, inputs) + (0 if self.entry is None else 1)
 
     @property
     def start_state(self) -> int:
@@ -212,9 +246,10 @@ class GridDynamics:
         states = np.asarray(states, dtype=np.int64)
         return states if self.entry is None else states % self.num_cells
 
-    def observations(self) -> np.ndarray:
-        """(num_states, obs_dim) float32 observation table indexed by state id (module docstring)."""
-        pos = position_table(self.shape)
+    def observations(self, inputs: str = "position") -> np.ndarray:
+        """(num_states, observation_width) float32 observation table indexed by state id (module
+        docstring); ``inputs`` is the position input (:func:`input_table`)."""
+        pos = input_table(self.shape, inputs)
         if self.entry is None:
             return pos
         nb = self.entry.borders
@@ -291,9 +326,10 @@ def uses_entry_reading(reward_config: Any) -> bool:
     return get("rs", "none") != "none" and get("rs_reading", "markov") == "entry"
 
 
-def observation_width(reward_config: Any) -> int:
-    """Observation width of the grid env under a reward config: 3 for the entry reading, else 2."""
-    return 3 if uses_entry_reading(reward_config) else 2
+def observation_width(reward_config: Any, shape: tuple[int, int] = (0, 0), inputs: str = "position") -> int:
+    """Observation width of the grid env under a reward config and position input (on a world
+    of ``shape``): the input's width, plus 1 for the entry reading."""
+    return input_width(shape, inputs) + (1 if uses_entry_reading(reward_config) else 0)
 
 
 def grid_dynamics(world: World, reward: Any = None, reward_config: Any = None) -> GridDynamics:
@@ -368,8 +404,8 @@ class GridNavEnv(gym.Env):
 
     ``world`` is a :class:`World` or a registered world name; ``reward`` an object with
     ``step_reward`` or None to build it from ``reward_config`` (a ``learned.rewards.RewardConfig``;
-    None = that class's defaults). The observation is ``[x, y]``, or ``[x, y, j_norm]`` under the
-    entry RS reading; ``info`` has the ``cell``, the ``state`` id and the ``steps`` taken. With
+    None = that class's defaults). The observation is ``[x, y]`` (or the one-hot row and column
+    with ``inputs="rowcol"``), followed by ``j_norm`` under the entry RS reading; ``info`` has the ``cell``, the ``state`` id and the ``steps`` taken. With
     ``start="random"`` the n-th :meth:`reset` starts episode n on the exploring start of
     ``start_seed`` (the agent's seed: the batched env's start for that agent and episode).
     """
@@ -378,7 +414,7 @@ class GridNavEnv(gym.Env):
 
     def __init__(self, world: World | str, reward_config: Any = None, reward: Any = None,
                  step_cap: Any = None, crash: CrashMode = "end", start: StartMode = "fixed",
-                 start_seed: int = 0) -> None:
+                 start_seed: int = 0, inputs: Inputs = "position") -> None:
         if isinstance(world, str):
             from worldgen.registry import load_world
 
@@ -388,8 +424,8 @@ class GridNavEnv(gym.Env):
         self.crash_mode: CrashMode = crash
         self.starts = ExploringStarts(self.dynamics, [start_seed]) if start == "random" else None
         self._episode = 0
-        self._obs_table = self.dynamics.observations()
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(self.dynamics.obs_dim,), dtype=np.float32)
+        self._obs_table = self.dynamics.observations(inputs)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._obs_table.shape[1],), dtype=np.float32)
         self.action_space = spaces.Discrete(8)
         self._state = self.dynamics.start_state
         self._t = 0

@@ -81,7 +81,7 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
     if threads:
         torch.set_num_threads(int(threads))
     env = GridNavEnv(world, reward_config=reward_config, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash,
-                     start=cfg.start, start_seed=int(seed))
+                     start=cfg.start, start_seed=int(seed), inputs=cfg.inputs)
     check_gamma(getattr(env.reward, "cfg", None), cfg.gamma)
     evaluation = GreedyEvaluation(1, cfg.episodes, cfg.eval_every)
     kept: dict[str, Any] = {}
@@ -120,7 +120,7 @@ def train_sb3_agent(world: World, config: DQNConfig, seed: int, reward: Any = No
                 self.ret, self.crash = 0.0, False
                 if evaluation.due(np.array([True]), np.array([model.episodes_done]))[0]:
                     weights = _qnet_params(model)
-                    roll = evaluate_greedy([p[None] for p in weights], "action-out", cfg.step_cap, env.dynamics)
+                    roll = evaluate_greedy([p[None] for p in weights], "action-out", cfg.step_cap, env.dynamics, cfg.inputs)
                     if evaluation.record(np.array([0]), np.array([model.episodes_done]), roll)[0]:
                         kept["params"] = weights
                 if model.episodes_done >= E:
@@ -181,7 +181,7 @@ def train_sb3_agents(world: World, config: DQNConfig, seeds: Sequence[int], rewa
         world, cfg, [int(s) for s in seeds], params, np.stack([r.returns for r in runs]), success,
         np.stack([r.crashed for r in runs]), np.stack([r.steps for r in runs]), np.stack([r.epsilon for r in runs]),
         np.zeros((0, len(runs)), np.float32), conv,
-        evaluate_greedy(params, cfg.head, cfg.step_cap, dynamics), sum(r.agent_steps for r in runs), 0, wall,
+        evaluate_greedy(params, cfg.head, cfg.step_cap, dynamics, cfg.inputs), sum(r.agent_steps for r in runs), 0, wall,
         reward_config_dict(reward_config, reward), extra={"implementation": "stable-baselines3", "jobs": jobs,
                                          "run_wall_s": [r.wall_s for r in runs], "run_agent_steps": [r.agent_steps for r in runs]},
         greedy=greedy, kept_episode=None if greedy is None else np.array([r.kept_episode for r in runs]))

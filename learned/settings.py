@@ -32,6 +32,7 @@ ADDED_SETTINGS: dict[str, Any] = {
     "keep": "final",
     "update_every": 1,
     "rs_nodes": "paper",
+    "inputs": "position",
 }
 
 

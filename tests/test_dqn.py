@@ -54,7 +54,7 @@ def ref_q_all(net: RefQ, head: str, pos: torch.Tensor) -> torch.Tensor:
 
 def reference_train(world: World, cfg: DQNConfig, seed: int, reward) -> tuple[list[float], RefQ]:
     """Straightforward single-agent DQN / Double DQN following the documented order and draws."""
-    env = GridNavEnv(world, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash)
+    env = GridNavEnv(world, reward=reward, step_cap=cfg.step_cap, crash=cfg.crash, inputs=cfg.inputs)
     explore = AgentStreams(np.array([seed]), EXPLORE)
     sample = AgentStreams(np.array([seed]), SAMPLE)
     online = RefQ(layer_sizes(cfg.head, cfg.hidden, env.observation_space.shape[0]), seed)
@@ -64,7 +64,7 @@ def reference_train(world: World, cfg: DQNConfig, seed: int, reward) -> tuple[li
     pos_next = 0
     losses: list[float] = []
     updates = 0
-    pos = torch.from_numpy(env.dynamics.observations())   # observation of each state id (the cell, Markov)
+    pos = torch.from_numpy(env.dynamics.observations(cfg.inputs))   # observation of each state id (the cell, Markov)
     for ep in range(cfg.episodes):
         eps = float(cfg.epsilon(ep))
         obs, info = env.reset()
@@ -116,11 +116,15 @@ def tiny_config(**kw) -> DQNConfig:
     return DQNConfig(**base)
 
 
-@pytest.mark.parametrize("algo,head,crash", [("dqn", "action-in", "end"), ("ddqn", "action-in", "refuse"),
-                                             ("dqn", "action-out", "refuse"), ("ddqn", "action-out", "end")])
-def test_batched_matches_plain_single_agent(algo, head, crash):
+@pytest.mark.parametrize("algo,head,crash,inputs", [("dqn", "action-in", "end", "position"),
+                                                    ("ddqn", "action-in", "refuse", "position"),
+                                                    ("dqn", "action-out", "refuse", "position"),
+                                                    ("ddqn", "action-out", "end", "position"),
+                                                    ("ddqn", "action-out", "refuse", "rowcol"),
+                                                    ("dqn", "action-in", "end", "rowcol")])
+def test_batched_matches_plain_single_agent(algo, head, crash, inputs):
     w = small_world()
-    cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=20, hidden=(16, 16))
+    cfg = tiny_config(algo=algo, head=head, crash=crash, episodes=20, hidden=(16, 16), inputs=inputs)
     assert_matches_plain(w, cfg, 12345, TableReward)
 
 
@@ -203,9 +207,10 @@ def test_episodes_to_converge_hand_checked():
     assert episodes_to_converge(s[:, :2], 3, 0.5).tolist() == [-1, -1, -1]
 
 
-def test_save_load_round_trip_plans_same_path(tmp_path):
+@pytest.mark.parametrize("inputs", ["position", "rowcol"])
+def test_save_load_round_trip_plans_same_path(tmp_path, inputs):
     w = small_world()
-    res = BatchedDQNTrainer(w, tiny_config(episodes=5), [5, 6], reward=TableReward(w)).run()
+    res = BatchedDQNTrainer(w, tiny_config(episodes=5, inputs=inputs), [5, 6], reward=TableReward(w)).run()
     path = save_agents(tmp_path / "agents.pt", res)
     bundle = load_agents(path)
     assert bundle.agents == 2 and bundle.config == res.config and bundle.seeds == [5, 6]

@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from learned.batched_env import BatchedGridEnv
-from learned.gridenv import ENV_ID, GridDynamics, GridNavEnv, greedy_rollout, position_table
+from learned.gridenv import ENV_ID, GridDynamics, GridNavEnv, greedy_rollout, input_table, position_table
 from worldgen.errors import ParameterError
 from worldgen.planning import Outcome
 from worldgen.world import World
@@ -160,3 +160,23 @@ def test_trap_test_on_hand_made_policies():
     assert res.outcomes == [Outcome.TRAPPED, Outcome.TRAPPED, Outcome.CRASHED]
     res = greedy_rollout(dyn, mixed, 3, 50)
     assert res.outcomes == [Outcome.REACHED, Outcome.TRAPPED, Outcome.CRASHED]
+
+
+def test_rowcol_inputs_hand_checked():
+    """``rowcol``: one-hot column then one-hot row; every cell's code distinct; the env's
+    observation is the table row of its cell, under the entry reading with j_norm appended."""
+    t = input_table((2, 3), "rowcol")
+    assert t.shape == (6, 5)
+    np.testing.assert_array_equal(t[5], [0, 0, 1, 0, 1])          # row 1, col 2
+    np.testing.assert_array_equal(t[1], [0, 1, 0, 1, 0])          # row 0, col 1
+    assert (t.sum(1) == 2).all() and len({tuple(r) for r in t}) == 6
+    np.testing.assert_array_equal(input_table((2, 3)), position_table((2, 3)))
+    w = small_world()
+    env = GridNavEnv(w, reward=TableReward(w), inputs="rowcol")
+    obs, info = env.reset()
+    h, wd = w.shape
+    r, c = divmod(info["cell"] if np.ndim(info["cell"]) == 0 else info["cell"][0] * wd + info["cell"][1], wd)
+    assert obs.shape == (h + wd,) and obs[c] == 1 and obs[wd + r] == 1 and obs.sum() == 2
+    check_env(env, skip_render_check=True)
+    with pytest.raises(ParameterError, match="inputs"):
+        input_table((2, 3), "pixels")

@@ -31,7 +31,8 @@ from .outputs import check_output_dir
 AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning")
 #: Options that set a network trainer's hyper-parameters (not the tabular agent's).
 NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "--lr"),
-                   ("target_update", "--target-update"), ("update_every", "--update-every"))
+                   ("target_update", "--target-update"), ("update_every", "--update-every"),
+                   ("inputs", "--inputs"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -93,6 +94,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(competent; needs --eval-every)")
     p.add_argument("--update-every", type=int, default=None,
                    help="dqn/ddqn/sb3-dqn: environment steps between gradient updates (default 1; competent 4)")
+    p.add_argument("--inputs", choices=("position", "rowcol"), default=None,
+                   help="dqn/ddqn/sb3-dqn: the position input, [x, y] (default) or a one-hot row and column "
+                        "(H + W inputs; competent)")
     p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3)")
     p.add_argument("--target-update", type=int, default=None, help="gradient updates between target copies (default 250)")
@@ -118,7 +122,8 @@ def _step_cap(text: str) -> int | str:
 #: Options given as ``config`` keys of an [[agent]] table (option dest -> key), when set.
 CONFIG_OPTIONS = ("reading", "goal_phi", "rs", "rs_reading", "C", "l", "omega", "rho", "region", "parts", "gamma",
                   "episodes", "head", "crash", "step_cap", "start", "eps_start", "eps_min", "eps_step", "eval_every",
-                  "converge_on", "keep", "update_every", "batch_size", "lr", "target_update", "alpha")
+                  "converge_on", "keep", "update_every", "batch_size", "lr", "target_update", "alpha",
+                  "inputs")
 
 
 def _configs(args: argparse.Namespace) -> tuple[Any, Any]:

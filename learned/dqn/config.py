@@ -19,6 +19,7 @@ from typing import Any, Literal
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
+from learned.gridenv import INPUTS
 from learned.lockstep import EpisodeSchedule
 
 Algo = Literal["dqn", "ddqn"]
@@ -56,10 +57,13 @@ class DQNConfig(EpisodeSchedule):
     keep: Literal["final", "best"] = "final"
     converge_window: int = 20
     converge_threshold: float = 0.8
+    inputs: str = "position"             # the position input: "position" [x, y] or "rowcol" (one-hot row, column)
 
     def __post_init__(self) -> None:
         if self.algo not in ("dqn", "ddqn"):
             raise ParameterError(f"algo must be 'dqn' or 'ddqn', got {self.algo!r}")
+        if self.inputs not in INPUTS:
+            raise ParameterError(f"inputs must be one of {', '.join(INPUTS)}, got {self.inputs!r}")
         if self.head not in ("action-in", "action-out"):
             raise ParameterError(f"Q head must be 'action-in' or 'action-out', got {self.head!r}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))

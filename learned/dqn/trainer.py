@@ -67,10 +67,12 @@ def greedy_policy(params: Params, head: str, obs_table: torch.Tensor) -> Callabl
     return act
 
 
-def evaluate_greedy(params: Params, head: str, max_steps: int, dynamics: GridDynamics) -> RolloutResult:
+def evaluate_greedy(params: Params, head: str, max_steps: int, dynamics: GridDynamics,
+                    inputs: str = "position") -> RolloutResult:
     """Greedy rollouts of the stacked agents (outcome reached / trapped / crashed) in the MDP they
-    were trained on (:func:`learned.gridenv.grid_dynamics`: the entry RS reading changes the state)."""
-    obs = torch.from_numpy(dynamics.observations())
+    were trained on (:func:`learned.gridenv.grid_dynamics`: the entry RS reading changes the state)
+    with the position input ``inputs`` they were trained with."""
+    obs = torch.from_numpy(dynamics.observations(inputs))
     return greedy_rollout(dynamics, greedy_policy(params, head, obs), params[0].shape[0], max_steps)
 
 
@@ -93,7 +95,7 @@ class BatchedDQNTrainer(LockstepTrainer):
         self.m_total = self.m             # self.m: agents still in the batch
         self.alive = np.arange(self.m)    # their indices among all agents
         dyn = self.env.dynamics
-        sizes = layer_sizes(self.cfg.head, self.cfg.hidden, dyn.obs_dim)
+        sizes = layer_sizes(self.cfg.head, self.cfg.hidden, dyn.observation_width(self.cfg.inputs))
         self.online = stack_params([init_agent_params(init_seed(s), sizes) for s in self.seeds])
         for p in self.online:
             p.requires_grad_(True)
@@ -103,7 +105,7 @@ class BatchedDQNTrainer(LockstepTrainer):
         seeds_arr = np.array(self.seeds, dtype=np.uint64)
         self.explore = AgentStreams(seeds_arr, EXPLORE)
         self.sample = AgentStreams(seeds_arr, SAMPLE)
-        self.obs = torch.from_numpy(dyn.observations())
+        self.obs = torch.from_numpy(dyn.observations(self.cfg.inputs))
         self.updates = 0
         # The target network is constant between copies, so its Q values at every state are
         # computed once per copy and looked up (when the table is small), instead of a forward
@@ -280,7 +282,7 @@ class BatchedDQNTrainer(LockstepTrainer):
         if best is not None:
             have = torch.from_numpy(self.evaluation.best_episode > 0)
             params = [torch.where(have.view(-1, *([1] * (f.dim() - 1))), b, f) for b, f in zip(best, final)]
-        rollout = evaluate_greedy(params, cfg.head, cfg.step_cap, self.env.dynamics)
+        rollout = evaluate_greedy(params, cfg.head, cfg.step_cap, self.env.dynamics, cfg.inputs)
         rc_dict = reward_config_dict(self.reward_config, self.env.reward)
         return TrainResult(self.world, cfg, self.seeds, params, curves.returns, curves.success, curves.crashed,
                            curves.steps, curves.epsilon, np.array(losses, dtype=np.float32).reshape(-1, M),
