@@ -101,6 +101,9 @@ class Entry:
             if changed:
                 out["changed_defaults"] = changed
         if self.kind == "agent":
+            from learned.settings import key_params
+
+            out["params"] = key_params(self.params)
             if self.batch is not None:
                 out["batch"] = self.batch
             resolved = _resolved_agent_config(self.name, self.params)

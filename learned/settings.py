@@ -11,8 +11,11 @@ reaches the goal of fig13 / env1 with probability 1.4e-2 / 2.1e-2 per episode, a
 7.9e-10 when a crash ends it), 600 episodes with ε down 0.002 per episode, the 2-in/8-out head,
 an update every 4 steps, greedy evaluation every 10 episodes with the best snapshot kept and
 convergence measured on it; under the cumulative model the potential reading with the goal's
-own potential (``goal_phi = map``). Measured with it before: 10 DDQN agents reached 10/10 on fig13
-and env1 with the cumulative reward, the traditional control 0/10 and 3/10.
+own potential (``goal_phi = map``); the one-hot row-and-column position input (``inputs = rowcol``).
+``competent-v1`` is the same without the last (the position input ``[x, y]``): with it the
+traditional control failed on the trap worlds (DDQN, 10 agents: fig13 0/10, env1 3/10; 100 agents
+in training-efficiency-competent-v1: env1 11/50), so a trap rate could not be read; with
+``rowcol`` the control reached 10/10 on both (docs/dqn.md, "The competent setting, measured").
 
 ``ADDED_SETTINGS`` maps every config field (of :class:`learned.rewards.RewardConfig`,
 :class:`learned.dqn.DQNConfig` or :class:`learned.tabular.QLearningConfig`) added after results
@@ -44,12 +47,31 @@ def without_added(config: dict[str, Any]) -> dict[str, Any]:
 #: The named settings: config keys -> values (see the module docstring).
 NAMED_SETTINGS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "competent": {
+    "competent-v1": {
         "crash": "refuse", "step_cap": "HW", "episodes": 600, "eps_step": 0.002, "head": "action-out",
         "update_every": 4, "eval_every": 10, "keep": "best", "converge_on": "greedy",
         "reading": "potential", "goal_phi": "map",
     },
+    "competent": {
+        "crash": "refuse", "step_cap": "HW", "episodes": 600, "eps_step": 0.002, "head": "action-out",
+        "update_every": 4, "eval_every": 10, "keep": "best", "converge_on": "greedy",
+        "reading": "potential", "goal_phi": "map", "inputs": "rowcol",
+    },
 }
+#: Named settings renamed after runs were stored under their old name -> that name. A run key
+#: writes the setting by its stored name (the resolved settings, also in the key, tell the
+#: settings apart), so ``competent-v1`` runs keep the keys they were stored with as ``competent``.
+KEY_NAMES: dict[str, str] = {"competent-v1": "competent"}
+
+
+def key_params(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` as a run key writes it (:data:`KEY_NAMES`)."""
+    name = config.get("settings")
+    if isinstance(name, str) and name in KEY_NAMES:
+        return {**config, "settings": KEY_NAMES[name]}
+    return config
+
+
 #: Keys of a named setting that belong to the cumulative model's reading (left out for traditional).
 READING_KEYS = ("reading", "goal_phi")
 

@@ -1,6 +1,8 @@
 """Named learned-agent settings and run-key stability (settings added later keep old keys valid)."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from evaluation.experiment import Entry, run_key
@@ -18,6 +20,13 @@ OLD_KEYS = [
     ("qlearning", {"reward": "traditional", "gamma": 0.9}, None, "a590044c143191e21ce7"),
 ]
 
+#: Keys of runs stored under ``settings = "competent"`` before it gained ``inputs = rowcol`` (computed
+#: by the code of 4dc8c93): the same entries written ``competent-v1`` must keep them.
+V1_KEYS = [
+    ({"reward": "traditional"}, 25, "c307085e6680a3bbefdb"),
+    ({"reward": "cumulative", "rs": "hard", "converge_on": "training"}, None, "427601dc33cc123b3954"),
+]
+
 
 def _key(algo, params, batch):
     e = Entry("agent", algo, "L", params, (0, 1), Budget(), ("fig13",), batch=batch)
@@ -27,6 +36,12 @@ def _key(algo, params, batch):
 @pytest.mark.parametrize("algo,params,batch,key", OLD_KEYS)
 def test_stored_run_keys_unchanged(algo, params, batch, key):
     assert _key(algo, params, batch) == key
+
+
+@pytest.mark.parametrize("params,batch,key", V1_KEYS)
+def test_renamed_setting_keeps_its_stored_keys(params, batch, key):
+    assert _key("ddqn", {"settings": "competent-v1", **params}, batch) == key
+    assert _key("ddqn", {"settings": "competent", **params}, batch) != key     # the new setting: new runs
 
 
 def test_new_values_change_the_key():
@@ -39,8 +54,10 @@ def test_competent_settings_resolve_for_every_backend():
 
     agent, rew = DQNBackend("ddqn").split({"settings": "competent"})
     assert (agent.crash, agent.step_cap, agent.episodes, agent.eps_step, agent.head, agent.update_every,
-            agent.eval_every, agent.keep, agent.converge_on) == ("refuse", "HW", 600, 0.002, "action-out", 4, 10,
-                                                                  "best", "greedy")
+            agent.eval_every, agent.keep, agent.converge_on, agent.inputs) == (
+        "refuse", "HW", 600, 0.002, "action-out", 4, 10, "best", "greedy", "rowcol")
+    v1, _ = DQNBackend("ddqn").split({"settings": "competent-v1"})
+    assert v1 == replace(agent, inputs="position")
     assert (rew.model, rew.reading, rew.goal_phi) == ("cumulative", "potential", "map")
     agent, rew = DQNBackend("dqn").split({"settings": "competent", "reward": "traditional"})
     assert (rew.model, rew.reading, rew.goal_phi) == ("traditional", "literal", "zero")   # the positive control

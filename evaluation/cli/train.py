@@ -25,6 +25,8 @@ import numpy as np
 
 from worldgen.errors import ParameterError
 
+from learned.settings import NAMED_SETTINGS
+
 from .console import console, err_console, print_json
 from .outputs import check_output_dir
 
@@ -40,11 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
-    p.add_argument("--settings", choices=("paper", "competent"), default="paper",
+    p.add_argument("--settings", choices=tuple(NAMED_SETTINGS), default="paper",
                    help="named learned-agent settings the other options override (learned.settings; default paper: "
                         "Table 4 as read in DESIGN.md; competent: crash refused, cap HW, 600 episodes, ε step 0.002, "
                         "action-out head, update every 4 steps, greedy evaluation every 10 episodes, best snapshot "
-                        "kept, potential reading with goal-phi map)")
+                        "kept, potential reading with goal-phi map, one-hot row/column inputs; competent-v1: the "
+                        "same with the [x, y] input)")
     p.add_argument("--reward", choices=("traditional", "cumulative"), default="cumulative",
                    help="reward model: traditional (crash and reach only) or the paper's cumulative map, eq. (8) "
                         "(default cumulative)")
