@@ -146,3 +146,26 @@ def test_report_counts_only_the_experiments_runs(tmp_path: Path) -> None:
     assert summary.done_runs == 0  # every run is shared with the first experiment
     text = write_report(store, "small", tmp_path / "small.md").read_text()
     assert "| walk | evaltest-open | 2 |" in text
+
+
+def test_report_of_an_experiment_file_reads_the_store_without_registering(tmp_path: Path) -> None:
+    """``trapbench report --config FILE``: the runs a file plans, found by run key in a store that
+    never ran that file; the store is left as it was (read-only)."""
+    from evaluation.cli.main import main
+
+    store = Store(tmp_path / "r.db")
+    run_experiment(validate(parse_experiment(REPORT_EXP, "rep.toml")), store, jobs=1, show_progress=False)
+    store.close()
+    smaller = REPORT_EXP.replace('name = "rep"', 'name = "small"').replace("seeds = 4", "seeds = 2")
+    (tmp_path / "small.toml").write_text(smaller)
+    before = (tmp_path / "r.db").read_bytes()
+    out = tmp_path / "small.md"
+    assert main(["report", "--db", str(tmp_path / "r.db"), "--config", str(tmp_path / "small.toml"), "-o", str(out)]) == 0
+    text = out.read_text()
+    assert "# small: report test" in text and "| walk | evaltest-open | 2 |" in text and "not run" in text
+    assert "0 not run" in text
+    assert (tmp_path / "r.db").read_bytes() == before
+    with Store(tmp_path / "r.db", read_only=True) as s:
+        assert [e["name"] for e in s.experiments()] == ["rep"]
+    assert main(["report", "--db", str(tmp_path / "r.db"), "--config", str(tmp_path / "small.toml"),
+                 "--experiment", "rep", "-o", str(tmp_path / "x.md")]) == 2

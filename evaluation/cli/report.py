@@ -1,4 +1,5 @@
-"""``trapbench report --db results.db [--preset NAME] [-o PATH]``: the markdown report of a stored experiment.
+"""``trapbench report --db results.db [--preset NAME | --config FILE] [-o PATH]``: the markdown report of a stored experiment
+(or of the runs an experiment file plans).
 
 Every output location (``-o``, ``--csv``, ``--arena``) is checked before anything is written.
 """
@@ -6,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from .console import console
 from .outputs import OUTPUT_DIR, check_output_file, default_report_path
@@ -23,12 +25,36 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", default=None, metavar="PATH", help="also export the runs as CSV")
     p.add_argument("--arena", default=None, metavar="PATH",
                    help="also export the runs as an SQLite file in OMPL's Planner Arena schema")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="report the runs an experiment file (or preset) plans, read from the store, without running "
+                        "or registering it (runs are found by run key, whichever experiment stored them)")
     p.add_argument("--list", action="store_true", help="list the experiments in the store and exit")
     p.set_defaults(handler=_report)
 
 
+class ConfigOverlay:
+    """A read-only store seen with one more experiment record: an experiment file's, as
+    ``trapbench run`` would store it (its world hashes computed now), so a report can be made of
+    the runs a file plans without running or registering it."""
+
+    def __init__(self, store: Any, config: str) -> None:
+        from ..experiment import load_experiment, validate
+        from ..store import portable_origin
+
+        exp = validate(load_experiment(config))
+        self._store, self.name, self.path = store, exp.name, store.path
+        self._rec = {"name": exp.name, "source": exp.source, "origin": portable_origin(exp.path or config),
+                     "notes": list(exp.skipped), "world_hashes": dict(exp.world_hashes)}
+
+    def experiment(self, name: str) -> dict[str, Any] | None:
+        return dict(self._rec) if name == self.name else self._store.experiment(name)
+
+    def __getattr__(self, attr: str) -> Any:
+        return getattr(self._store, attr)
+
+
 def _report(args: argparse.Namespace) -> int:
-    from worldgen.errors import FileFormatError, UnknownNameError
+    from worldgen.errors import FileFormatError, ParameterError, UnknownNameError
 
     from ..report import experiment_run_keys, write_report
     from ..store import Store
@@ -41,9 +67,15 @@ def _report(args: argparse.Namespace) -> int:
             for e in exps:
                 console.print(f"{e['name']}\t{e['origin']}", highlight=False)
             return 0
-        if not exps:
+        if args.config is not None:
+            if args.experiment is not None:
+                raise ParameterError("give --config FILE or --experiment NAME, not both")
+            store = ConfigOverlay(store, args.config)
+            name = store.name
+        elif not exps:
             raise UnknownNameError(f"{args.db}: no experiments stored yet")
-        name = args.experiment or exps[0]["name"]
+        else:
+            name = args.experiment or exps[0]["name"]
         if store.experiment(name) is None:
             raise UnknownNameError(f"{args.db}: no experiment {name!r}; stored: {', '.join(e['name'] for e in exps)}")
         out = check_output_file(args.output or default_report_path(name))
