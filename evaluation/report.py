@@ -264,6 +264,8 @@ def _follows_table6_protocol(e: Entry, by: Any) -> tuple[bool, str]:
         why.append(f"{min(sizes)} agents per world, not {PAPER_TABLE6_N}")
     if e.params.get("episodes") is not None:
         why.append(f"{e.params['episodes']} training episodes set by the experiment")
+    if e.params.get("settings", "paper") != "paper":
+        why.append(f"the `{e.params['settings']}` learned-agent setting, not Table 4's")
     return not why, ", ".join(why)
 
 

@@ -169,3 +169,18 @@ def test_report_of_an_experiment_file_reads_the_store_without_registering(tmp_pa
         assert [e["name"] for e in s.experiments()] == ["rep"]
     assert main(["report", "--db", str(tmp_path / "r.db"), "--config", str(tmp_path / "small.toml"),
                  "--experiment", "rep", "-o", str(tmp_path / "x.md")]) == 2
+
+
+def test_a_named_setting_other_than_paper_is_not_the_papers_protocol() -> None:
+    from evaluation.experiment import Entry
+    from evaluation.report import PAPER_TABLE6_N, PAPER_TABLE6_WORLDS, _follows_table6_protocol
+    from worldgen.planning import Budget
+
+    runs = {w: [{"status": "ok"}] * PAPER_TABLE6_N for w in PAPER_TABLE6_WORLDS}
+    paper = Entry("agent", "dqn", "DQN", {"reward": "cumulative"}, tuple(range(100)), Budget(), PAPER_TABLE6_WORLDS)
+    by = {("DQN", w): r for w, r in runs.items()}
+    assert _follows_table6_protocol(paper, by) == (True, "")
+    comp = Entry("agent", "dqn", "DQN", {"reward": "cumulative", "settings": "competent"}, tuple(range(100)),
+                 Budget(), PAPER_TABLE6_WORLDS)
+    ok, why = _follows_table6_protocol(comp, by)
+    assert not ok and "`competent` learned-agent setting" in why
