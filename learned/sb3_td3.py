@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -36,8 +37,35 @@ from .rewards import RewardConfig
 from .uavenv import UAVConfig, UAVNavEnv
 
 #: The two rewards of the learnability proof: traditional, and cumulative under the potential reading.
+#: ``cumulative-potential`` takes ``goal_phi = map`` (the issue-13 fix; ``-phi0`` is the old zero goal potential).
 REWARDS = {"traditional": RewardConfig(model="traditional"),
-           "cumulative-potential": RewardConfig(model="cumulative", reading="potential")}
+           "cumulative-potential": RewardConfig(model="cumulative", reading="potential", goal_phi="map"),
+           "cumulative-potential-phi0": RewardConfig(model="cumulative", reading="potential", goal_phi="zero")}
+
+
+@dataclass(frozen=True)
+class TD3Settings:
+    """SB3 TD3 settings of one run (module docstring); ``crash``/``step_cap`` are the env's options."""
+
+    steps: int = 24000
+    net: tuple[int, ...] = (64, 64)
+    sigma: float = 0.1
+    learning_starts: int = 1000
+    batch_size: int = 100
+    train_freq: int = 1
+    gradient_steps: int = 1
+    crash: str = "end"
+    step_cap: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "train_freq", "gradient_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if int(self.learning_starts) != self.learning_starts or self.learning_starts < 0:
+            raise ParameterError(f"learning_starts must be a non-negative integer, got {self.learning_starts!r}")
+        if not self.sigma >= 0:
+            raise ParameterError(f"sigma must be >= 0, got {self.sigma!r}")
 
 
 @dataclass
@@ -54,6 +82,7 @@ class TD3Run:
     train_reached: int
     train_crashed: int
     wall_s: float
+    settings: dict[str, Any]
 
 
 def rollout(model: Any, env: UAVNavEnv) -> tuple[str, int, np.ndarray]:
@@ -72,42 +101,45 @@ def rollout(model: Any, env: UAVNavEnv) -> tuple[str, int, np.ndarray]:
             return "trapped", info["steps"], np.asarray(traj)
 
 
-def train_td3(world: str, reward: str, seed: int, steps: int = 24000, net: tuple[int, ...] = (64, 64),
-              config: UAVConfig | None = None, sigma: float = 0.1, learning_starts: int = 1000,
-              batch_size: int = 100) -> tuple[Any, TD3Run]:
-    """Train one SB3 TD3 agent for ``steps`` environment steps; returns (model, run)."""
+def train_td3(world: str, reward: str, seed: int, settings: TD3Settings = TD3Settings(),
+              config: UAVConfig | None = None) -> tuple[Any, TD3Run]:
+    """Train one SB3 TD3 agent for ``settings.steps`` environment steps; returns (model, run)."""
     from stable_baselines3 import TD3
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
 
     if reward not in REWARDS:
         raise ParameterError(f"unknown reward {reward!r}; expected one of {', '.join(REWARDS)}")
-    if int(steps) < 1:
-        raise ParameterError(f"steps must be a positive integer, got {steps!r}")
+    if not isinstance(settings, TD3Settings):
+        raise ParameterError(f"settings must be a TD3Settings, got {type(settings).__name__}")
     torch.set_num_threads(1)
     rcfg = REWARDS[reward]
-    cfg = replace(config or UAVConfig(), reward=rcfg)
+    cfg = replace(config or UAVConfig(), reward=rcfg, crash=settings.crash, step_cap=settings.step_cap)
     env = UAVNavEnv(world, config=cfg)
     counts = {"episodes": 0, "reached": 0, "crashed": 0}
 
     class _Count(BaseCallback):
         def _on_step(self) -> bool:
+            info = self.locals["infos"][0]
+            counts["crashed"] += bool(info.get("crashed"))  # every crash, refused ones too
             if self.locals["dones"][0]:
-                info = self.locals["infos"][0]
                 counts["episodes"] += 1
                 counts["reached"] += bool(info.get("reached"))
-                counts["crashed"] += bool(info.get("crashed"))
             return True
 
-    noise = NormalActionNoise(np.zeros(2), sigma * np.ones(2))
-    model = TD3("MlpPolicy", env, gamma=rcfg.gamma, action_noise=noise, learning_starts=int(learning_starts),
-                batch_size=int(batch_size), policy_kwargs={"net_arch": list(net)}, seed=int(seed), device="cpu", verbose=0)
+    noise = NormalActionNoise(np.zeros(2), settings.sigma * np.ones(2))
+    # fused Adam: about 30 % less time per optimiser step than the default loop on this CPU (measured)
+    policy_kwargs = {"net_arch": list(settings.net), "optimizer_kwargs": {"fused": True}}
+    model = TD3("MlpPolicy", env, gamma=rcfg.gamma, action_noise=noise, learning_starts=int(settings.learning_starts),
+                batch_size=int(settings.batch_size), train_freq=int(settings.train_freq),
+                gradient_steps=int(settings.gradient_steps), policy_kwargs=policy_kwargs, seed=int(seed),
+                device="cpu", verbose=0)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=int(steps), callback=_Count())
+    model.learn(total_timesteps=int(settings.steps), callback=_Count())
     wall = time.perf_counter() - t0
     outcome, n, _ = rollout(model, UAVNavEnv(world, config=cfg))
-    return model, TD3Run(world, reward, int(seed), outcome, int(n), int(steps), counts["episodes"],
-                         counts["reached"], counts["crashed"], wall)
+    return model, TD3Run(world, reward, int(seed), outcome, int(n), int(settings.steps), counts["episodes"],
+                         counts["reached"], counts["crashed"], wall, asdict(settings))
 
 
 def summary(runs: list[TD3Run]) -> dict[str, dict[str, int]]:
@@ -125,15 +157,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reward", action="append", choices=sorted(REWARDS), help="reward (repeatable; default both)")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
-    p.add_argument("--steps", type=int, default=24000)
-    p.add_argument("--batch-size", type=int, default=100)
+    d = TD3Settings()
+    p.add_argument("--steps", type=int, default=d.steps)
+    p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--sigma", type=float, default=d.sigma, help="Gaussian action noise in SB3's [-1, 1] action space")
+    p.add_argument("--learning-starts", type=int, default=d.learning_starts)
+    p.add_argument("--train-freq", type=int, default=d.train_freq, help="environment steps between updates")
+    p.add_argument("--gradient-steps", type=int, default=d.gradient_steps, help="gradient steps per update")
+    p.add_argument("--crash", choices=("end", "refuse"), default=d.crash)
+    p.add_argument("--step-cap", type=int, default=d.step_cap, help="default: 2 (H + W)")
     p.add_argument("-o", "--output", help="JSON file for the runs (written after every run)")
     args = p.parse_args(argv)
+    try:
+        settings = TD3Settings(args.steps, d.net, args.sigma, args.learning_starts, args.batch_size, args.train_freq,
+                               args.gradient_steps, args.crash, args.step_cap)
+        return _sweep(args, settings)
+    except ParameterError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _sweep(args: argparse.Namespace, settings: TD3Settings) -> int:
+    """Train every (seed, world, reward) of the command line, writing the JSON after every run."""
     runs: list[TD3Run] = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):  # seeds outermost: an interrupted sweep stays balanced
         for world in args.world:
-            for reward in args.reward or list(REWARDS):
-                _, run = train_td3(world, reward, seed, args.steps, batch_size=args.batch_size)
+            for reward in args.reward or ["traditional", "cumulative-potential"]:
+                _, run = train_td3(world, reward, seed, settings)
                 runs.append(run)
                 print(json.dumps(asdict(run)), flush=True)
                 if args.output:

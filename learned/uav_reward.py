@@ -13,9 +13,15 @@ The per-step readings are the grid env's (``learned.rewards.GridReward.step_rewa
 on ``RewardConfig.reading`` through :data:`READINGS` so a new reading plugs in as one function:
 
 * ``literal``: ``R(s')``; ``R_crash`` on a crash, ``R_reach`` on reaching the goal.
-* ``potential``: ``γ Φ(s') − Φ(s)`` with ``Φ`` the value; reaching earns ``R_reach − Φ(s)`` (the
-  goal is terminal, ``Φ = 0`` there); a crash that ends the episode ``R_crash − Φ(s)``, a refused
-  crash (the UAV stays at ``s``) ``R_crash + (γ − 1) Φ(s)``.
+* ``potential``: ``γ Φ(s') − Φ(s)`` with ``Φ`` the value; reaching earns ``R_reach + γ Φ(goal) − Φ(s)``
+  with ``Φ(goal)`` set by ``RewardConfig.goal_phi`` (``zero``: the textbook terminal potential;
+  ``map``: the value at the goal centre, the fix of issue 13: with ``zero`` the step into the goal
+  pays ``R_reach − Φ(s) ≈ 1 − 4.5`` in open space and the goal looks like a penalty); a crash that
+  ends the episode ``R_crash − Φ(s)``, a refused crash (the UAV stays at ``s``)
+  ``R_crash + (γ − 1) Φ(s)``.
+* ``increment``: the map read as the running total of the reward, so a step earns ``Φ(s') − Φ(s)``
+  without γ; reaching earns ``R_reach + Φ(goal) − Φ(s)`` (``goal_phi`` default ``map``), a crash that
+  ends the episode ``R_crash − Φ(s)``, a refused crash ``R_crash``.
 
 ``Φ(s)`` is passed in, not recomputed: the env keeps each agent's potential from the step that
 reached ``s``. With a known map that is the same number; with an observed map it is the potential
@@ -64,22 +70,34 @@ def _cumulative(P, xy, cs, hs, C, d_floor, gx, gy, out):
         out[m] = C * S / (d * (1.0 + obs))
 
 
-Reading = Callable[[RewardConfig, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool], np.ndarray]
+Reading = Callable[[RewardConfig, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, float], np.ndarray]
 
 
 def _literal(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
-             reached: np.ndarray, crash_ends: bool) -> np.ndarray:
+             reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
     return np.where(crashed, cfg.r_crash, np.where(reached, cfg.r_reach, value_next))
 
 
+def _shaped(g: float, cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
+            reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
+    """``g Φ(s') − Φ(s)`` with the goal's and a crash's potentials (``g`` = γ: potential, 1: increment)."""
+    crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (g - 1.0) * phi_prev
+    return np.where(crashed, crash_r, np.where(reached, cfg.r_reach + g * phi_goal - phi_prev,
+                                               g * value_next - phi_prev))
+
+
 def _potential(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
-               reached: np.ndarray, crash_ends: bool) -> np.ndarray:
-    crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (cfg.gamma - 1.0) * phi_prev
-    return np.where(crashed, crash_r, np.where(reached, cfg.r_reach - phi_prev, cfg.gamma * value_next - phi_prev))
+               reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
+    return _shaped(cfg.gamma, cfg, phi_prev, value_next, crashed, reached, crash_ends, phi_goal)
+
+
+def _increment(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
+               reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
+    return _shaped(1.0, cfg, phi_prev, value_next, crashed, reached, crash_ends, phi_goal)
 
 
 #: Step-reward formula of each ``RewardConfig.reading`` the continuous world implements.
-READINGS: dict[str, Reading] = {"literal": _literal, "potential": _potential}
+READINGS: dict[str, Reading] = {"literal": _literal, "potential": _potential, "increment": _increment}
 
 
 class UAVReward:
@@ -102,6 +120,10 @@ class UAVReward:
         self.known_multiplier: np.ndarray | None = None
         if cfg.rs != "none":
             self.known_multiplier = ContinuousReward(world, cfg).multiplier
+        #: Φ(goal) of the shaped readings: the value at the goal centre (``goal_phi = map``) or 0.
+        self.phi_goal = 0.0
+        if cfg.goal_phi == "map":
+            self.phi_goal = float(self.value(np.asarray(world.cell_to_xy(world.goal), dtype=np.float64))[0])
 
     @property
     def uses_rs(self) -> bool:
@@ -139,4 +161,5 @@ class UAVReward:
         or a reach)."""
         return np.asarray(self._formula(self.cfg, np.asarray(phi_prev, dtype=np.float64),
                                         np.asarray(value_next, dtype=np.float64), np.asarray(crashed, dtype=bool),
-                                        np.asarray(reached, dtype=bool), self.crash_ends), dtype=np.float64)
+                                        np.asarray(reached, dtype=bool), self.crash_ends, self.phi_goal),
+                          dtype=np.float64)

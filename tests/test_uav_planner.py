@@ -53,20 +53,22 @@ def test_refused_crashes_keep_flying_until_the_cap():
 
 
 def test_td3_runner_refuses_bad_input():
-    from learned.sb3_td3 import train_td3
+    from learned.sb3_td3 import TD3Settings, main, train_td3
     from worldgen.errors import ParameterError
 
     with pytest.raises(ParameterError):
-        train_td3(OPEN, "shaped", 0, steps=10)
-    with pytest.raises(ParameterError):
-        train_td3(OPEN, "traditional", 0, steps=0)
+        train_td3(OPEN, "shaped", 0, TD3Settings(steps=10))
+    for bad in ({"steps": 0}, {"train_freq": 0}, {"gradient_steps": 1.5}, {"learning_starts": -1}, {"sigma": -0.1}):
+        with pytest.raises(ParameterError):
+            TD3Settings(**bad)
+    assert main(["--world", OPEN, "--steps", "0"]) == 2
 
 
 @pytest.mark.slow
 def test_a_short_td3_run_plans_through_the_adapter():
-    from learned.sb3_td3 import train_td3
+    from learned.sb3_td3 import TD3Settings, train_td3
 
-    model, run = train_td3(OPEN, "cumulative-potential", 0, steps=300, learning_starts=100)
+    model, run = train_td3(OPEN, "cumulative-potential", 0, TD3Settings(steps=300, learning_starts=100))
     assert run.outcome in ("reached", "crashed", "trapped") and run.train_steps == 300
     ctx = world_context(OPEN)
     res = ContinuousAgentPlanner(model, "sb3-td3").plan(ctx.world)
