@@ -6,18 +6,27 @@ ReLU (2 × 256 did not reach the goal in 16k steps in the previous attempt's run
 noise σ = 0.1 in SB3's normalised action space (the SB3 documentation's TD3 example), mini-batch
 100 (the TD3 paper's; SB3's 256 costs 2.5× per update on this CPU), γ = the
 reward's γ (0.95, paper Table 4; the potential reading needs the learner's γ), 1000 uniformly
-random warm-up steps, one gradient step per environment step, policy delay 2, CPU, one thread.
-The env is :class:`learned.uavenv.UAVNavEnv` with the paper's episode rules (crash ends the
-episode, step cap 2 (H + W)).
+random warm-up steps, one gradient step per environment step (``train_freq = gradient_steps
+= 1``), policy delay 2, fused Adam (same update, ~30 % cheaper per optimiser step), CPU, one thread.
+Rewards: ``traditional``, and ``cumulative-potential`` = the potential reading with
+``goal_phi = map`` (arriving earns ``R_reach + γ Φ(goal) − Φ(s)``; with the zero goal potential,
+kept as ``cumulative-potential-phi0``, arriving pays about ``1 − 4.5`` and the agent learns to hover).
+The env is :class:`learned.uavenv.UAVNavEnv` with the paper's episode rules by default (crash ends
+the episode, step cap 2 (H + W); ``--crash refuse`` and ``--step-cap`` are the env's options).
+
+Cost: the env step is about 0.25 ms; one TD3 gradient step (two critics, batch 100, delayed actor)
+about 5 ms with one torch thread on this CPU, so a run is ~150–185 env steps per second of a calm
+core. Grouping updates (``train_freq = gradient_steps = 10`` or 50) saves only 10–20 %: SB3's
+per-call overhead is not where the time goes; fewer gradient steps per env step would be.
 
 Evaluation: one deterministic rollout of the trained actor from the start: ``reached``,
 ``crashed`` or ``trapped`` (neither within the step cap: the deterministic policy in a
 deterministic world hovers or loops). Training episodes that ended at the goal are counted too
-(a trap rate means something only where exploration finds the goal at all, DESIGN.md).
-Nothing is saved but the figures (no model files).
+(a trap rate means something only where exploration finds the goal at all, DESIGN.md), and every
+training crash (refused ones too). Nothing is saved but the figures (no model files).
 
-Run: ``nice -n 10 python -m learned.sb3_td3 --world trap:size=12,traps=0,walls=0 --world fig13
---seeds 5 --steps 24000 -o td3.json``.
+Run: ``OMP_NUM_THREADS=1 nice -n 5 python -m learned.sb3_td3 --world trap:size=12,traps=0,walls=0
+--world fig13 --seeds 10 --steps 12000 -o td3.json`` (the JSON is rewritten after every run).
 """
 from __future__ import annotations
 

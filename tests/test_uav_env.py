@@ -92,9 +92,14 @@ def test_step_cap_truncates_without_terminating():
     assert UAVCore(corridor()).step_cap == 2 * (5 + 5)
 
 
-def test_potential_reading_telescopes_to_the_traditional_return():
+@pytest.mark.parametrize("reading, gamma, goal_phi", [("potential", 1.0, "zero"), ("potential", 1.0, "map"),
+                                                     ("increment", 0.95, "map"), ("increment", 0.95, "zero")])
+def test_shaped_readings_telescope_to_the_traditional_return(reading, gamma, goal_phi):
+    """Undiscounted, a reaching episode earns R_reach + Φ(goal) − Φ(s_0) (the increment reading
+    never discounts, whatever the learner's γ); Φ(goal) of the corridor's goal (2, 4) at the east
+    edge: its 3×3 square has 3 cells outside the map, so C·9/(1·(1 + 3)) = 1.125."""
     w = corridor()
-    cfg = RewardConfig(model="cumulative", reading="potential", gamma=1.0)
+    cfg = RewardConfig(model="cumulative", reading=reading, gamma=gamma, goal_phi=goal_phi)
     env = UAVNavEnv(w, reward=cfg)
     env.reset()
     phi0 = env.core.phi[0]
@@ -109,7 +114,8 @@ def test_potential_reading_telescopes_to_the_traditional_return():
         if term or trunc:
             break
     assert info["reached"]
-    assert total == pytest.approx(cfg.r_reach - phi0)
+    phi_goal = 0.5 * 9 / 4 if goal_phi == "map" else 0.0
+    assert total == pytest.approx(cfg.r_reach + phi_goal - phi0)
 
 
 def info_y(env: UAVNavEnv) -> float:
