@@ -56,7 +56,7 @@ REWARDS = {"traditional": RewardConfig(model="traditional"),
 class TD3Settings:
     """SB3 TD3 settings of one run (module docstring); ``crash``/``step_cap`` are the env's options."""
 
-    steps: int = 24000
+    steps: int = 12000
     net: tuple[int, ...] = (64, 64)
     sigma: float = 0.1
     learning_starts: int = 1000
