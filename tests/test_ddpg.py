@@ -1,0 +1,237 @@
+"""The batched DDPG trainer against a plain per-agent reference (nn.LSTM / nn.Linear), its agents'
+independence from their batch-mates, determinism, the replay's sequences and bad configs."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from learned.ddpg import DDPGConfig, preset, train_ddpg
+from learned.ddpg.losses import ddpg_losses
+from learned.ddpg.nets import NetShape, actor, init_nets
+from learned.ddpg.replay import SequenceReplay
+from learned.rewards import RewardConfig
+from worldgen.errors import ParameterError
+
+OPEN = "trap:size=12,traps=0,walls=0"
+SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,))
+FF = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=0, critic_pre=(), critic_hidden=(6,))
+
+
+def _linear(net, name, k):
+    lin = nn.Linear(*net[f"{name}.w"].shape[1:])
+    with torch.no_grad():
+        lin.weight.copy_(net[f"{name}.w"][k].T)
+        lin.bias.copy_(net[f"{name}.b"][k, 0])
+    return lin
+
+
+def _lstm(net, k):
+    w_ih = net["lstm.w_ih"][k]
+    cell = nn.LSTM(w_ih.shape[0], w_ih.shape[1] // 4, batch_first=True)
+    with torch.no_grad():
+        cell.weight_ih_l0.copy_(w_ih.T)
+        cell.weight_hh_l0.copy_(net["lstm.w_hh"][k].T)
+        cell.bias_ih_l0.copy_(net["lstm.b"][k, 0])
+        cell.bias_hh_l0.zero_()
+    return cell
+
+
+class RefActor(nn.Module):
+    """Agent k's actor as plain modules."""
+
+    def __init__(self, net, shape, k):
+        super().__init__()
+        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.actor_hidden)))
+        self.lstm = _lstm(net, k) if shape.lstm else None
+        self.out = _linear(net, "out", k)
+
+    def forward(self, obs, state=None):  # obs (B, T, d)
+        x = obs
+        for f in self.fc:
+            x = torch.relu(f(x))
+        if self.lstm is not None:
+            x, state = self.lstm(x, state)
+        return torch.tanh(self.out(x)), state
+
+
+class RefCritic(nn.Module):
+    def __init__(self, net, shape, k):
+        super().__init__()
+        self.pre = nn.ModuleList(_linear(net, f"pre{i}", k) for i in range(len(shape.critic_pre))) if shape.lstm else []
+        self.lstm = _lstm(net, k) if shape.lstm else None
+        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.critic_hidden)))
+        self.out = _linear(net, "out", k)
+
+    def history(self, obs, state=None):
+        if self.lstm is None:
+            return obs, None
+        x = obs
+        for f in self.pre:
+            x = torch.relu(f(x))
+        return self.lstm(x, state)
+
+    def head(self, z, a):
+        x = torch.cat([z, a], -1)
+        for f in self.fc:
+            x = torch.relu(f(x))
+        return self.out(x)[..., 0]
+
+
+def _run(fn, obs, state, split):
+    if split <= 0 or split >= obs.shape[1]:
+        return fn(obs, state)[0]
+    a, s = fn(obs[:, :split], state)
+    s = None if s is None else (s[0].detach(), s[1].detach())
+    return torch.cat([a, fn(obs[:, split:], s)[0]], 1)
+
+
+def ref_losses(a, c, at, ct, obs, act, rew, term, train, gamma, states, split):
+    """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules."""
+    t = act.shape[1]
+    sa, sc = states
+    with torch.no_grad():
+        mu_t = _run(at, obs, sa, 0)
+        z_t = _run(ct.history, obs, sc, 0)
+        y = rew + gamma * (1 - term) * ct.head(z_t[:, 1:], mu_t[:, 1:])
+    z = _run(c.history, obs[:, :t], sc, split)
+    mu = _run(a, obs[:, :t], sa, split)
+    n = train.sum().clamp(min=1)
+    lc = (train * (c.head(z, act) - y) ** 2).sum() / n
+    for p in c.parameters():
+        p.requires_grad_(False)
+    la = -(train * c.head(z.detach(), mu)).sum() / n
+    for p in c.parameters():
+        p.requires_grad_(True)
+    return lc, la
+
+
+def _key(name):
+    """The stacked tensor's name of a plain module's parameter."""
+    fixed = {"lstm.weight_ih_l0": "lstm.w_ih", "lstm.weight_hh_l0": "lstm.w_hh", "lstm.bias_ih_l0": "lstm.b"}
+    if name in fixed:
+        return fixed[name]
+    layer, kind = name.rsplit(".", 1)
+    return layer.replace(".", "") + (".w" if kind == "weight" else ".b")
+
+
+def _batch(m, b, t, d, seed):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.rand(m, b, t + 1, d, generator=g)
+    act = torch.rand(m, b, t, 2, generator=g) * 2 - 1
+    rew = torch.randn(m, b, t, generator=g)
+    term = (torch.rand(m, b, t, generator=g) < 0.2).float()
+    train = (torch.rand(m, b, t, generator=g) < 0.8).float()
+    return obs, act, rew, term, train
+
+
+@pytest.mark.parametrize("shape,split,stored", [(SHAPE, 0, False), (SHAPE, 3, True), (FF, 0, False)])
+def test_losses_and_gradients_match_plain_modules(shape, split, stored):
+    m, b, t = 3, 4, 7
+    online = init_nets(shape, [1, 2, 3], [4, 5, 6])
+    target = init_nets(shape, [7, 8, 9], [10, 11, 12])
+    for p in list(online[0].values()) + list(online[1].values()):
+        p.requires_grad_(True)
+    obs, act, rew, term, train = _batch(m, b, t, shape.obs_dim, 0)
+    states = (None, None)
+    if stored:
+        g = torch.Generator().manual_seed(1)
+        states = tuple((torch.randn(m, b, shape.lstm, generator=g), torch.randn(m, b, shape.lstm, generator=g))
+                       for _ in range(2))
+    lc, la = ddpg_losses(*online, *target, shape, obs, act, rew, term, train, 0.95, states, split)
+    (lc.sum() + la.sum()).backward()
+    for k in range(m):
+        a, c = RefActor(online[0], shape, k), RefCritic(online[1], shape, k)
+        at, ct = RefActor(target[0], shape, k), RefCritic(target[1], shape, k)
+        sk = tuple(None if s is None else (s[0][k][None].contiguous(), s[1][k][None].contiguous()) for s in states)
+        rc, ra = ref_losses(a, c, at, ct, obs[k], act[k], rew[k], term[k], train[k], 0.95, sk, split)
+        assert torch.allclose(lc[k], rc, rtol=1e-5, atol=1e-6) and torch.allclose(la[k], ra, rtol=1e-5, atol=1e-6)
+        (rc + ra).backward()
+        for ref, net in ((a, online[0]), (c, online[1])):
+            for name, p in ref.named_parameters():
+                if name == "lstm.bias_hh_l0":
+                    continue
+                got = net[_key(name)].grad[k]
+                want = p.grad.T if p.grad.dim() == 2 else p.grad[None]
+                assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (key, (got - want).abs().max())
+
+
+def test_actor_output_matches_plain_modules_step_by_step():
+    a, _ = init_nets(SHAPE, [3, 4], [5, 6])
+    obs = torch.rand(2, 1, 9, SHAPE.obs_dim, generator=torch.Generator().manual_seed(2))
+    full, _ = actor(a, SHAPE, obs)
+    state, steps = None, []
+    for t in range(9):  # the acting path: one step at a time with the carried state
+        out, state = actor(a, SHAPE, obs[:, :, t:t + 1], state)
+        steps.append(out)
+    assert torch.allclose(torch.cat(steps, 2), full, atol=1e-6)
+    for k in range(2):
+        ref, _ = RefActor(a, SHAPE, k)(obs[k])
+        assert torch.allclose(full[k], ref, atol=1e-6)
+
+
+def test_init_follows_pytorch_default_bounds():
+    a, c = init_nets(SHAPE, [1], [2])
+    assert a["fc0.w"].abs().max() <= 1 / np.sqrt(7) and a["fc0.w"].abs().max() > 0.5 / np.sqrt(7)
+    assert a["lstm.w_hh"].abs().max() <= 1 / np.sqrt(4) and a["lstm.b"].abs().max() <= 2 / np.sqrt(4)
+    assert not torch.equal(init_nets(SHAPE, [1], [2])[0]["fc0.w"], init_nets(SHAPE, [3], [2])[0]["fc0.w"])
+
+
+def test_replay_sequences_stay_in_their_episode():
+    r = SequenceReplay(2, 1000, 1, initial=4)
+    # agent 0: episodes of 3 and 2 steps; agent 1: one of 5 steps (truncated)
+    ends = [[0, 0, 1, 0, 1], [0, 0, 0, 0, 1]]
+    for t in range(5):
+        obs = np.array([[10 * t], [100 + t]], np.float32)
+        done = np.array([ends[0][t], ends[1][t]], bool)
+        r.add(obs, np.zeros((2, 2)), np.array([t, t]), np.array([done[0], False]), done, obs + 0.5)
+    assert list(r.size) == [7, 6]
+    b = r.sample(np.full((2, 1), 0.99), "episode", 10)   # the last slot: agent 0's second episode
+    assert b.mask[0, 0].tolist()[:3] == [True, True, False] and b.obs[0, 0, :3, 0].tolist() == [30, 40, 40.5]
+    assert b.mask[1, 0].sum() == 5 and b.obs[1, 0, 5, 0] == 104.5 and b.term[1, 0].sum() == 0
+    b = r.sample(np.full((2, 1), 0.3), "window", 2, burn_in=1)   # agent 0's slot 2: its first episode's last step
+    assert b.obs[0, 0, 0, 0] == 20 and b.mask[0, 0].tolist() == [True, False, False]
+    assert b.train[0, 0].tolist() == [False, False, False]   # a stored state, not fresh: burn-in is not trained
+
+
+def test_agent_independent_of_batch_mates():
+    cfg = preset("cpu", episodes=6, learning_starts=40, update_every=2, group_size=3)
+    rc = RewardConfig(model="cumulative", reading="potential")
+    alone = train_ddpg(OPEN, cfg, [11], rc)
+    mates = train_ddpg(OPEN, cfg, [5, 11, 7], rc)
+    diff = max(float((alone.params[k][0] - mates.params[k][1]).abs().max()) for k in alone.params)
+    assert diff <= 1e-5, diff
+    assert np.array_equal(alone.success[0], mates.success[1]) and np.array_equal(alone.steps[0], mates.steps[1])
+    assert mates.params["out.w"][0].ne(mates.params["out.w"][1]).any()
+
+
+def test_same_seed_same_result_window_mode():
+    cfg = preset("cpu", episodes=4, learning_starts=40, bptt="window", window=4, burn_in=2, group_size=2)
+    a = train_ddpg(OPEN, cfg, [1, 2, 3])
+    b = train_ddpg(OPEN, cfg, [1, 2, 3])
+    assert all(torch.equal(a.params[k], b.params[k]) for k in a.params)
+    assert np.array_equal(a.returns, b.returns) and np.isfinite(a.losses[~np.isnan(a.losses)]).all()
+    assert a.losses.shape[0] > 0 and [o.value for o in a.rollout.outcomes] == [o.value for o in b.rollout.outcomes]
+
+
+def test_feed_forward_trains_and_evaluates():
+    res = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=0), [4, 5])
+    assert res.success.shape == (2, 3) and len(res.rollout.outcomes) == 2 and "lstm.w_ih" not in res.params
+    assert np.nanmin(res.epsilon) >= 0.05 and res.epsilon[0, 0] == 1.0
+
+
+@pytest.mark.parametrize("kw", [{"lstm": -1}, {"bptt": "truncated"}, {"tau": 0.0}, {"tau": 2.0}, {"gamma": 1.5},
+                                {"lr_actor": 0}, {"actor_hidden": ()}, {"batch_size": 0}, {"group_size": 0},
+                                {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
+                                {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8}])
+def test_bad_config_is_parameter_error(kw):
+    with pytest.raises(ParameterError):
+        DDPGConfig(**kw)
+
+
+def test_bad_preset_and_gamma_mismatch():
+    with pytest.raises(ParameterError):
+        preset("gpu")
+    with pytest.raises(ParameterError):
+        train_ddpg(OPEN, preset("cpu", episodes=1, gamma=0.9), [1], RewardConfig(reading="potential", gamma=0.95))
