@@ -2,7 +2,8 @@
 
 ``dqn`` and ``ddqn``: the batched many-agent trainer of :mod:`learned.dqn`; ``qlearning``: the
 batched tabular Q-learner of :mod:`learned.tabular` (same MDP and exploration, no network: the
-control for the DQN results). An entry's ``config`` table mixes two kinds of keys, told apart by name:
+control for the DQN results); ``ddpg``: the batched (recurrent) DDPG of :mod:`learned.ddpg` on the
+continuous POMDP world (:class:`DDPGBackend`). An entry's ``config`` table mixes two kinds of keys, told apart by name:
 
 - reward-model keys, the fields of :class:`learned.rewards.RewardConfig` (``model`` — also
   spelled ``reward`` — ``reading``, ``rs``, ``rs_reading``, ``r_reach``, ``r_crash``, ``C``,
@@ -62,6 +63,10 @@ class GridAgentBackend:
         """Agent keys as written in TOML -> the config class's arguments (default: unchanged)."""
         return kw
 
+    def _make_agent(self, kw: dict[str, Any]) -> Any:
+        """The agent config of the (converted) agent keys."""
+        return self._agent_cls(algo=self.algo, **kw)
+
     def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
         """Train the batch: a :class:`learned.dqn.TrainResult`."""
         raise NotImplementedError
@@ -93,7 +98,7 @@ class GridAgentBackend:
         if "gamma" in cfg:
             agent["gamma"] = rew["gamma"] = cfg["gamma"]
         try:
-            return self._agent_cls(algo=self.algo, **self._agent_kwargs(agent)), self._reward_cls(**rew)
+            return self._make_agent(self._agent_kwargs(agent)), self._reward_cls(**rew)
         except TypeError as exc:
             raise ParameterError(f"{self.algo}: {exc}") from None
 
@@ -208,6 +213,75 @@ class QLearningBackend(GridAgentBackend):
         return evaluate_q_greedy(res.params[0].numpy(), res.config.step_cap, dynamics)
 
 
+class DDPGBackend(GridAgentBackend):
+    """The batched (recurrent) DDPG trainer of :mod:`learned.ddpg` on the continuous POMDP world.
+
+    Same protocol as the grid backends: the config table mixes reward keys and the fields of
+    :class:`learned.ddpg.DDPGConfig`, over the named ``preset`` (``paper`` or ``cpu``; default
+    ``cpu``). Each trained agent's deterministic rollout goes through
+    :class:`learned.uav_planner.ContinuousAgentPlanner` (its positions the trajectory, validated
+    exactly) and is re-checked by the harness like every planner's; the curves' ``epsilon`` is the
+    exploration σ of each episode."""
+
+    revision_key = "ddpg_revision"
+    config_key = "ddpg"
+
+    def _config_class(self) -> type:
+        from learned.ddpg import DDPGConfig
+
+        return DDPGConfig
+
+    def revision(self) -> int:
+        from learned.ddpg import TRAINER_REVISION
+
+        return TRAINER_REVISION
+
+    def split(self, config: dict[str, Any]) -> tuple[Any, Any]:
+        cfg = dict(config)
+        self._preset = str(cfg.pop("preset", "cpu"))
+        return super().split(cfg)
+
+    def _agent_kwargs(self, kw: dict[str, Any]) -> dict[str, Any]:
+        for name in ("actor_hidden", "critic_pre", "critic_hidden"):
+            if name in kw and isinstance(kw[name], (int, str)):
+                kw[name] = tuple(int(x) for x in str(kw[name]).split("x") if x)
+        return kw
+
+    def _make_agent(self, kw: dict[str, Any]) -> Any:
+        from learned.ddpg import preset
+
+        return preset(self._preset, **kw)
+
+    def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
+        out = super().resolved(config)
+        out["preset"] = self._preset
+        return out
+
+    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
+        from learned.ddpg import agent_policy, train_ddpg, uav_config
+        from learned.uav_planner import ContinuousAgentPlanner
+
+        agent, rew = self.split(config)
+        res = train_ddpg(world, agent, list(seeds), rew)
+        ucfg = uav_config(res.config, rew)
+        v_max = ucfg.v_max * world.cell_size / ucfg.dt
+        m = len(seeds)
+        out = []
+        for k, s in enumerate(seeds):
+            planner = ContinuousAgentPlanner(agent_policy(res.params, res.extra["shape"], k, v_max), self.algo, ucfg)
+            pr = planner.plan(world, budget)
+            pr.params = {**config, **pr.params, "preset": self._preset}
+            conv = int(res.episodes_to_converge[k])
+            curve = {"return": res.returns[k], "success": res.success[k], "steps": res.steps[k], "epsilon": res.epsilon[k]}
+            out.append(AgentRun(
+                seed=int(s), result=pr, train_episodes=int(res.config.episodes),
+                env_steps=int(np.nansum(res.steps[k])), train_wall_s=float(res.wall_s) / m,
+                episodes_to_converge=None if conv < 0 else conv, curve=curve,
+                stats={"agent_steps_per_s_batch": res.agent_steps_per_s,
+                       "batched_rollout_outcome": res.rollout.outcomes[k].value}))
+        return out
+
+
 def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) -> None:
     """Register every backend whose trainer is installed (called by the harness on first use)."""
     try:
@@ -218,3 +292,4 @@ def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) 
     register("dqn", lambda: DQNBackend("dqn"))
     register("ddqn", lambda: DQNBackend("ddqn"))
     register("qlearning", lambda: QLearningBackend("qlearning"))
+    register("ddpg", lambda: DDPGBackend("ddpg"))

@@ -13,8 +13,10 @@ every planner's:
 * ``trapped``: neither within the step cap (``Budget.steps``, else the env's ``2 (H + W)``).
 * ``failed``: the rollout took longer than ``Budget.time_s``.
 
-``policy`` is any callable mapping one 40-float observation to an action ``[v, ϑ]``, or an object
-with SB3's ``predict(obs, deterministic=True)`` (e.g. a :mod:`learned.sb3_td3` model).
+``policy`` is any callable mapping one 40-float observation to an action ``[v, ϑ]`` (a callable
+with a ``reset()`` method, such as a recurrent :class:`learned.ddpg.DDPGPolicy`, is reset at the
+start of every rollout), or an object with SB3's ``predict(obs, deterministic=True)`` (e.g. a
+:mod:`learned.sb3_td3` model).
 """
 from __future__ import annotations
 
@@ -54,6 +56,8 @@ class ContinuousAgentPlanner:
         cfg = self.config if budget.steps is None else replace(self.config, step_cap=int(budget.steps))
         env = UAVNavEnv(world, config=cfg)
         t0 = time.perf_counter()
+        if hasattr(self.act, "reset"):  # a recurrent policy starts each rollout from its initial state
+            self.act.reset()
         obs, info = env.reset()
         traj = [info["position"]]
         outcome = Outcome.TRAPPED

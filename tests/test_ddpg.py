@@ -13,6 +13,7 @@ from learned.ddpg.nets import NetShape, actor, init_nets
 from learned.ddpg.replay import SequenceReplay
 from learned.rewards import RewardConfig
 from worldgen.errors import ParameterError
+from worldgen.registry import load_world
 
 OPEN = "trap:size=12,traps=0,walls=0"
 SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,))
@@ -235,3 +236,65 @@ def test_bad_preset_and_gamma_mismatch():
         preset("gpu")
     with pytest.raises(ParameterError):
         train_ddpg(OPEN, preset("cpu", episodes=1, gamma=0.9), [1], RewardConfig(reading="potential", gamma=0.95))
+
+
+EXP = """
+name = "ddpg"
+worlds = ["trap:size=12,traps=0,walls=0"]
+[[agent]]
+algo = "ddpg"
+label = "DDPG-RS-SD"
+agents = 2
+config = { reward = "cumulative", reading = "potential", rs = "soft", episodes = 3, learning_starts = 20, lstm = 8 }
+"""
+
+
+def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
+    from evaluation.experiment import parse_experiment, validate
+    from evaluation.runner import run_experiment
+    from evaluation.store import Store
+
+    store = Store(tmp_path / "t.db")
+    exp = validate(parse_experiment(EXP, "ddpg.toml"))
+    summary = run_experiment(exp, store, jobs=1, show_progress=False)
+    assert summary.done_runs == 2 and summary.error_runs == 0
+    rows = sorted(store.runs(trajectories=True), key=lambda r: r["seed"])
+    direct = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=8), [0, 1],
+                        RewardConfig(model="cumulative", reading="potential", rs="soft"))
+    for k, r in enumerate(rows):
+        # the planner's rollout (through ContinuousAgentPlanner, re-checked by the harness) is the batched one
+        assert r["planner"] == "ddpg" and r["outcome"] == direct.rollout.outcomes[k].value
+        np.testing.assert_allclose(np.asarray(r["trajectory"])[: len(direct.rollout.paths[k]), :2],
+                                   direct.rollout.paths[k] / load_world(OPEN).cell_size, atol=1e-9)
+    assert exp.cells()[0].entry.config()["resolved"]["preset"] == "cpu"
+
+
+def test_cli_train_ddpg_end_to_end(tmp_path, capsys):
+    import json
+
+    from evaluation.cli.main import main
+
+    out = tmp_path / "run"
+    code = main(["train", OPEN, "--agent", "ddpg", "--reward", "cumulative", "--rs", "soft", "--agents", "2",
+                 "--episodes", "3", "--preset", "cpu", "--batch-size", "4", "-o", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["agents"] == 2 and s["reached"] + s["trapped"] + s["crashed"] == 2
+    assert s["config"]["lstm"] == 64 and s["config"]["batch_size"] == 4 and s["reward"]["rs"] == "soft"
+    saved = torch.load(out / "actors.pt", weights_only=True)
+    assert saved["params"]["out.w"].shape == (2, 64, 2) and np.load(out / "curves.npz")["epsilon"].shape == (2, 3)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--agent", "ddpg", "--head", "action-out"], ["--agent", "ddpg", "--step-cap", "HW"],
+    ["--agent", "ddpg", "--settings", "competent"], ["--preset", "cpu"], ["--agent", "ddpg", "--preset", "gpu"],
+    ["--agent", "ddpg", "--bptt", "none"], ["--agent", "ddpg", "--batch-size", "0"],
+])
+def test_cli_ddpg_bad_input_exits_2(argv, capsys):
+    from evaluation.cli.main import main
+
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["train", OPEN, *argv]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err
