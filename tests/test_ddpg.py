@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from torch import nn
 
 from learned.ddpg import DDPGConfig, preset, train_ddpg
 from learned.ddpg.losses import ddpg_losses
 from learned.ddpg.nets import NetShape, actor, init_nets
+from learned.ddpg.reference import RefActor, RefCritic, ref_losses, stacked_grad, stacked_name
 from learned.ddpg.replay import SequenceReplay
 from learned.rewards import RewardConfig
 from worldgen.errors import ParameterError
@@ -18,103 +18,6 @@ from worldgen.registry import load_world
 OPEN = "trap:size=12,traps=0,walls=0"
 SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,))
 FF = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=0, critic_pre=(), critic_hidden=(6,))
-
-
-def _linear(net, name, k):
-    lin = nn.Linear(*net[f"{name}.w"].shape[1:])
-    with torch.no_grad():
-        lin.weight.copy_(net[f"{name}.w"][k].T)
-        lin.bias.copy_(net[f"{name}.b"][k, 0])
-    return lin
-
-
-def _lstm(net, k):
-    w_ih = net["lstm.w_ih"][k]
-    cell = nn.LSTM(w_ih.shape[0], w_ih.shape[1] // 4, batch_first=True)
-    with torch.no_grad():
-        cell.weight_ih_l0.copy_(w_ih.T)
-        cell.weight_hh_l0.copy_(net["lstm.w_hh"][k].T)
-        cell.bias_ih_l0.copy_(net["lstm.b"][k, 0])
-        cell.bias_hh_l0.zero_()
-    return cell
-
-
-class RefActor(nn.Module):
-    """Agent k's actor as plain modules."""
-
-    def __init__(self, net, shape, k):
-        super().__init__()
-        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.actor_hidden)))
-        self.lstm = _lstm(net, k) if shape.lstm else None
-        self.out = _linear(net, "out", k)
-
-    def forward(self, obs, state=None):  # obs (B, T, d)
-        x = obs
-        for f in self.fc:
-            x = torch.relu(f(x))
-        if self.lstm is not None:
-            x, state = self.lstm(x, state)
-        return torch.tanh(self.out(x)), state
-
-
-class RefCritic(nn.Module):
-    def __init__(self, net, shape, k):
-        super().__init__()
-        self.pre = nn.ModuleList(_linear(net, f"pre{i}", k) for i in range(len(shape.critic_pre))) if shape.lstm else []
-        self.lstm = _lstm(net, k) if shape.lstm else None
-        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.critic_hidden)))
-        self.out = _linear(net, "out", k)
-
-    def history(self, obs, state=None):
-        if self.lstm is None:
-            return obs, None
-        x = obs
-        for f in self.pre:
-            x = torch.relu(f(x))
-        return self.lstm(x, state)
-
-    def head(self, z, a):
-        x = torch.cat([z, a], -1)
-        for f in self.fc:
-            x = torch.relu(f(x))
-        return self.out(x)[..., 0]
-
-
-def _run(fn, obs, state, split):
-    if split <= 0 or split >= obs.shape[1]:
-        return fn(obs, state)[0]
-    a, s = fn(obs[:, :split], state)
-    s = None if s is None else (s[0].detach(), s[1].detach())
-    return torch.cat([a, fn(obs[:, split:], s)[0]], 1)
-
-
-def ref_losses(a, c, at, ct, obs, act, rew, term, train, gamma, states, split):
-    """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules."""
-    t = act.shape[1]
-    sa, sc = states
-    with torch.no_grad():
-        mu_t = _run(at, obs, sa, 0)
-        z_t = _run(ct.history, obs, sc, 0)
-        y = rew + gamma * (1 - term) * ct.head(z_t[:, 1:], mu_t[:, 1:])
-    z = _run(c.history, obs[:, :t], sc, split)
-    mu = _run(a, obs[:, :t], sa, split)
-    n = train.sum().clamp(min=1)
-    lc = (train * (c.head(z, act) - y) ** 2).sum() / n
-    for p in c.parameters():
-        p.requires_grad_(False)
-    la = -(train * c.head(z.detach(), mu)).sum() / n
-    for p in c.parameters():
-        p.requires_grad_(True)
-    return lc, la
-
-
-def _key(name):
-    """The stacked tensor's name of a plain module's parameter."""
-    fixed = {"lstm.weight_ih_l0": "lstm.w_ih", "lstm.weight_hh_l0": "lstm.w_hh", "lstm.bias_ih_l0": "lstm.b"}
-    if name in fixed:
-        return fixed[name]
-    layer, kind = name.rsplit(".", 1)
-    return layer.replace(".", "") + (".w" if kind == "weight" else ".b")
 
 
 def _batch(m, b, t, d, seed):
@@ -153,9 +56,18 @@ def test_losses_and_gradients_match_plain_modules(shape, split, stored):
             for name, p in ref.named_parameters():
                 if name == "lstm.bias_hh_l0":
                     continue
-                got = net[_key(name)].grad[k]
-                want = p.grad.T if p.grad.dim() == 2 else p.grad[None]
-                assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (key, (got - want).abs().max())
+                got = net[stacked_name(name)].grad[k]
+                want = stacked_grad(name, p.grad)
+                assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (name, (got - want).abs().max())
+
+
+def test_lstm_backward_passes_gradcheck():
+    from learned.ddpg.nets import _SequenceLSTM
+
+    g = torch.Generator().manual_seed(3)
+    args = [torch.randn(*s, generator=g, dtype=torch.float64, requires_grad=True)
+            for s in ((2, 3, 4, 20), (2, 3, 5), (2, 3, 5), (2, 5, 20))]
+    assert torch.autograd.gradcheck(_SequenceLSTM.apply, args)
 
 
 def test_actor_output_matches_plain_modules_step_by_step():

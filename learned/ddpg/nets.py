@@ -2,8 +2,9 @@
 
 Every parameter is one tensor with the agent first: a linear layer's weight (M, in, out) and bias
 (M, 1, out), applied by ``torch.baddbmm``; the LSTM's input weight (M, in, 4H), recurrent weight
-(M, H, 4H) and one bias (M, 1, 4H) (``nn.LSTM``'s two biases summed), gates in ``nn.LSTM``'s order
-(input, forget, cell, output). Nothing couples agents: every loss is a sum of per-agent losses.
+(M, H, 4H) and one bias (M, 1, 4H) (``nn.LSTM``'s two biases summed), gates in the order (input,
+forget, output, cell) (:func:`gate_order`), its time loop with a hand-written backward pass
+(:class:`_SequenceLSTM`). Nothing couples agents: every loss is a sum of per-agent losses.
 
 Actor μ(h) (paper Fig. 9): o_t (40) → FC → FC (ReLU) → LSTM → linear (2) → tanh, a point of the
 normalised box [-1, 1]² (:func:`to_env_action` maps it to v ∈ [0, v_max], ϑ ∈ [−π, π]). Feed-forward
@@ -82,6 +83,9 @@ def _init(layers: list[tuple[str, int, int]], seed: int) -> Net:
             b_ih = torch.empty(1, 4 * width).uniform_(-k, k, generator=g)
             b_hh = torch.empty(1, 4 * width).uniform_(-k, k, generator=g)
             net["lstm.b"] = b_ih + b_hh
+            order = gate_order(width)
+            for key in ("lstm.w_ih", "lstm.w_hh", "lstm.b"):
+                net[key] = net[key][:, order].contiguous()
         else:
             k = 1.0 / math.sqrt(fan_in)
             net[f"{name}.w"] = torch.empty(fan_in, width).uniform_(-k, k, generator=g)
@@ -120,22 +124,83 @@ def zero_state(m: int, b: int, width: int) -> State:
     return torch.zeros(m, b, width), torch.zeros(m, b, width)
 
 
+def gate_order(width: int) -> torch.Tensor:
+    """Column permutation from ``nn.LSTM``'s gate order (i, f, g, o) to this module's (i, f, o, g),
+    which puts the three sigmoid gates side by side (one sigmoid call per step)."""
+    i = torch.arange(width)
+    return torch.cat([i, i + width, i + 3 * width, i + 2 * width])
+
+
+class _SequenceLSTM(torch.autograd.Function):
+    """The batched LSTM's time loop with a hand-written backward pass (BPTT).
+
+    Same numbers as autograd through the per-step ops (gradcheck in the tests), at about half the
+    cost: autograd's per-op graph bookkeeping is most of the time of these small per-step kernels.
+    Inputs: the input projections of all steps xg (M, B, T, 4H) (bias included), the first state
+    h0, c0 (M, B, H) and the recurrent weight (M, H, 4H); outputs h of every step and the last (h, c).
+    """
+
+    @staticmethod
+    def forward(ctx, xg, h0, c0, w_hh):  # type: ignore[override]
+        m, b, t, g4 = xg.shape
+        hw = g4 // 4
+        act = torch.empty_like(xg)          # σ(i), σ(f), σ(o), tanh(g)
+        cs = xg.new_empty(m, b, t, hw)
+        hs = xg.new_empty(m, b, t, hw)
+        h, c = h0, c0
+        for k in range(t):
+            g = torch.baddbmm(xg[:, :, k], h, w_hh)
+            a = act[:, :, k]
+            torch.sigmoid(g[..., : 3 * hw], out=a[..., : 3 * hw])
+            torch.tanh(g[..., 3 * hw:], out=a[..., 3 * hw:])
+            c = torch.addcmul(a[..., hw:2 * hw] * c, a[..., :hw], a[..., 3 * hw:])
+            cs[:, :, k] = c
+            h = a[..., 2 * hw:3 * hw] * torch.tanh(c)
+            hs[:, :, k] = h
+        ctx.save_for_backward(act, cs, hs, h0, c0, w_hh)
+        return hs, h, c
+
+    @staticmethod
+    def backward(ctx, dout, dh_last, dc_last):  # type: ignore[override]
+        act, cs, hs, h0, c0, w_hh = ctx.saved_tensors
+        m, b, t, g4 = act.shape
+        hw = g4 // 4
+        tc = torch.tanh(cs)
+        dtc = 1 - tc * tc
+        deriv = torch.empty_like(act)       # derivative of each gate's activation
+        s = act[..., : 3 * hw]
+        torch.mul(s, 1 - s, out=deriv[..., : 3 * hw])
+        gg = act[..., 3 * hw:]
+        torch.sub(1, gg * gg, out=deriv[..., 3 * hw:])
+        da = torch.empty_like(act)
+        dh_next = dh_last if dh_last is not None else act.new_zeros(m, b, hw)
+        dc_next = dc_last if dc_last is not None else act.new_zeros(m, b, hw)
+        w_t = w_hh.transpose(1, 2)
+        for k in range(t - 1, -1, -1):
+            a = act[:, :, k]
+            dh = dout[:, :, k] + dh_next if dout is not None else dh_next
+            d = da[:, :, k]
+            torch.mul(dh, tc[:, :, k], out=d[..., 2 * hw:3 * hw])
+            dc = torch.addcmul(dc_next, dh * a[..., 2 * hw:3 * hw], dtc[:, :, k])
+            torch.mul(dc, a[..., 3 * hw:], out=d[..., :hw])
+            torch.mul(dc, cs[:, :, k - 1] if k > 0 else c0, out=d[..., hw:2 * hw])
+            torch.mul(dc, a[..., :hw], out=d[..., 3 * hw:])
+            d.mul_(deriv[:, :, k])
+            dc_next = dc * a[..., hw:2 * hw]
+            dh_next = torch.bmm(d, w_t)
+        h_prev = torch.cat([h0[:, :, None], hs[:, :, :-1]], 2).reshape(m, b * t, hw)
+        dw = torch.bmm(h_prev.transpose(1, 2), da.reshape(m, b * t, g4))
+        return da, dh_next, dc_next, dw
+
+
 def lstm(net: Net, x: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
     """The batched LSTM over a sequence: x (M, B, T, in), state (h, c) each (M, B, H) →
     outputs (M, B, T, H) and the final state. The input projection of all T steps is one bmm."""
     m, b, t, d = x.shape
     w_hh = net["lstm.w_hh"]
-    width = w_hh.shape[1]
-    xg = torch.baddbmm(net["lstm.b"], x.reshape(m, b * t, d), net["lstm.w_ih"]).reshape(m, b, t, 4 * width)
-    h, c = state
-    outs = []
-    for k in range(t):
-        g = torch.baddbmm(xg[:, :, k], h, w_hh)
-        i, f, gg, o = g.chunk(4, dim=-1)
-        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(gg)
-        h = torch.sigmoid(o) * torch.tanh(c)
-        outs.append(h)
-    return torch.stack(outs, dim=2), (h, c)
+    xg = torch.baddbmm(net["lstm.b"], x.reshape(m, b * t, d), net["lstm.w_ih"]).reshape(m, b, t, -1)
+    out, h, c = _SequenceLSTM.apply(xg, state[0], state[1], w_hh)
+    return out, (h, c)
 
 
 def _seq(net: Net, name: str, x: torch.Tensor) -> torch.Tensor:

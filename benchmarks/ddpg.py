@@ -1,0 +1,119 @@
+"""DDPG update throughput: the batched trainer's update (groups of G agents stacked, bmm LSTM) against
+a per-agent loop of plain nn.LSTM / nn.Linear modules (learned/ddpg/reference.py), in the same run.
+
+One update = critic and actor loss on B sequences of T steps per agent, backward, Adam step (the
+target pass included). Random data of the real shapes; sizes from the presets (``cpu``, ``paper``).
+Prints updates per second for ``--agents`` agents (agent-updates/s divided by the agents), the
+ratio, the group-size sweep, and the peak resident memory of the process.
+
+    python benchmarks/ddpg.py [--agents 100] [--preset cpu --preset paper] [--groups 1,5,10,20,100]
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import torch
+
+from learned.ddpg import preset
+from learned.ddpg.losses import ddpg_losses
+from learned.ddpg.nets import NetShape, init_nets
+from learned.ddpg.reference import RefActor, RefCritic, ref_losses
+from learned.ddpg.trainer import make_optimizer
+
+#: (B sequences, T steps) per preset: cpu on the open 12×12 world (batch 16, episodes ≤ 48 steps,
+#: about 24 when they reach); paper: Table 5's 2N = 40 sequences of 100 steps.
+SIZES = {"cpu": (16, 24), "paper": (40, 100)}
+
+
+def _data(m: int, b: int, t: int, d: int) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(0)
+    return (torch.rand(m, b, t + 1, d, generator=g), torch.rand(m, b, t, 2, generator=g) * 2 - 1,
+            torch.randn(m, b, t, generator=g), torch.zeros(m, b, t), torch.ones(m, b, t))
+
+
+def batched_rate(shape: NetShape, cfg, m: int, group: int, b: int, t: int, repeat: int) -> float:
+    """Agent-updates per second of ``m`` agents in stacks of ``group``."""
+    stacks = []
+    for i in range(0, m, group):
+        n = min(group, m - i)
+        a, c = init_nets(shape, range(i, i + n), range(m + i, m + i + n))
+        for p in list(a.values()) + list(c.values()):
+            p.requires_grad_(True)
+        at, ct = ({k: v.detach().clone() for k, v in x.items()} for x in (a, c))
+        stacks.append((a, c, at, ct, make_optimizer(a, c, cfg), _data(n, b, t, shape.obs_dim)))
+
+    def once() -> None:
+        for a, c, at, ct, opt, data in stacks:
+            lc, la = ddpg_losses(a, c, at, ct, shape, *data, cfg.gamma)
+            opt.zero_grad(set_to_none=True)
+            (lc.sum() + la.sum()).backward()
+            opt.step()
+
+    once()
+    t0 = time.process_time()
+    for _ in range(repeat):
+        once()
+    return m * repeat / (time.process_time() - t0)
+
+
+def reference_rate(shape: NetShape, cfg, m: int, b: int, t: int, repeat: int) -> float:
+    """Agent-updates per second of the per-agent nn.LSTM loop (one Adam per agent)."""
+    a, c = init_nets(shape, range(m), range(m, 2 * m))
+    data = _data(1, b, t, shape.obs_dim)
+    agents = []
+    for k in range(m):
+        ra, rc, rat, rct = RefActor(a, shape, k), RefCritic(c, shape, k), RefActor(a, shape, k), RefCritic(c, shape, k)
+        opt = torch.optim.Adam([{"params": ra.parameters(), "lr": cfg.lr_actor},
+                                {"params": rc.parameters(), "lr": cfg.lr_critic}])
+        agents.append((ra, rc, rat, rct, opt))
+    obs, act, rew, term, train = (x[0] for x in data)
+
+    def once() -> None:
+        for ra, rc, rat, rct, opt in agents:
+            lc, la = ref_losses(ra, rc, rat, rct, obs, act, rew, term, train, cfg.gamma, (None, None), 0)
+            opt.zero_grad(set_to_none=True)
+            (lc + la).backward()
+            opt.step()
+
+    once()
+    t0 = time.process_time()
+    for _ in range(repeat):
+        once()
+    return m * repeat / (time.process_time() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agents", type=int, default=100)
+    ap.add_argument("--preset", action="append", choices=sorted(SIZES), help="repeatable; default cpu and paper")
+    ap.add_argument("--groups", default="1,5,10,20,100", help="group sizes to sweep (cpu preset)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--paper-agents", type=int, default=10,
+                    help="agents actually timed at the paper size (rates are per agent, so they scale)")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    import os
+
+    print(f"load average {os.getloadavg()[0]:.1f} (CPU time of this process; one thread)")
+    for name in a.preset or ["cpu", "paper"]:
+        cfg = preset(name)
+        shape = NetShape(40, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden)
+        b, t = SIZES[name]
+        m = a.agents if name == "cpu" else min(a.agents, a.paper_agents)
+        groups = [int(g) for g in a.groups.split(",")] if name == "cpu" else [cfg.group_size]
+        ref = reference_rate(shape, cfg, m, b, t, a.repeat if name == "cpu" else 1)
+        print(f"[{name}] LSTM {cfg.lstm}, actor {cfg.actor_hidden}, B={b} sequences × T={t} steps, {m} agents timed")
+        print(f"  per-agent nn.LSTM loop: {ref:8.2f} agent-updates/s = {ref / a.agents:.4f} updates/s for "
+              f"{a.agents} agents ({1 / ref:.3f} s per agent-update)")
+        for g in groups:
+            r = batched_rate(shape, cfg, m, min(g, m), b, t, a.repeat if name == "cpu" else 1)
+            print(f"  batched, groups of {g:3d}: {r:8.2f} agent-updates/s = {r / a.agents:.4f} updates/s for "
+                  f"{a.agents} agents ({r / ref:.2f}× the loop)")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak resident memory {peak:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

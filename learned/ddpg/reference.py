@@ -1,0 +1,119 @@
+"""A plain per-agent DDPG: nn.Linear / nn.LSTM modules holding one agent's weights, and its losses
+written out from Algorithm 3 (misprints corrected) — the reference the batched trainer is tested
+against (tests/test_ddpg.py) and timed against (benchmarks/ddpg.py)."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .nets import Net, gate_order
+
+
+def _linear(net: Net, name: str, k: int) -> nn.Linear:
+    """Agent k's layer ``name`` as an nn.Linear."""
+    lin = nn.Linear(*net[f"{name}.w"].shape[1:])
+    with torch.no_grad():
+        lin.weight.copy_(net[f"{name}.w"][k].T)
+        lin.bias.copy_(net[f"{name}.b"][k, 0])
+    return lin
+
+
+def _lstm(net: Net, k: int) -> nn.LSTM:
+    """Agent k's LSTM as an nn.LSTM (gates back in its order; the summed bias as b_ih, b_hh = 0)."""
+    w_ih = net["lstm.w_ih"][k]
+    width = w_ih.shape[1] // 4
+    back = torch.argsort(gate_order(width))
+    cell = nn.LSTM(w_ih.shape[0], width, batch_first=True)
+    with torch.no_grad():
+        cell.weight_ih_l0.copy_(w_ih[:, back].T)
+        cell.weight_hh_l0.copy_(net["lstm.w_hh"][k][:, back].T)
+        cell.bias_ih_l0.copy_(net["lstm.b"][k, 0, back])
+        cell.bias_hh_l0.zero_()
+    return cell
+
+
+class RefActor(nn.Module):
+    """Agent k's actor as plain modules."""
+
+    def __init__(self, net, shape, k):
+        super().__init__()
+        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.actor_hidden)))
+        self.lstm = _lstm(net, k) if shape.lstm else None
+        self.out = _linear(net, "out", k)
+
+    def forward(self, obs, state=None):  # obs (B, T, d)
+        x = obs
+        for f in self.fc:
+            x = torch.relu(f(x))
+        if self.lstm is not None:
+            x, state = self.lstm(x, state)
+        return torch.tanh(self.out(x)), state
+
+
+class RefCritic(nn.Module):
+    def __init__(self, net, shape, k):
+        super().__init__()
+        self.pre = nn.ModuleList(_linear(net, f"pre{i}", k) for i in range(len(shape.critic_pre))) if shape.lstm else []
+        self.lstm = _lstm(net, k) if shape.lstm else None
+        self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.critic_hidden)))
+        self.out = _linear(net, "out", k)
+
+    def history(self, obs, state=None):
+        if self.lstm is None:
+            return obs, None
+        x = obs
+        for f in self.pre:
+            x = torch.relu(f(x))
+        return self.lstm(x, state)
+
+    def head(self, z, a):
+        x = torch.cat([z, a], -1)
+        for f in self.fc:
+            x = torch.relu(f(x))
+        return self.out(x)[..., 0]
+
+
+def _run(fn, obs, state, split):
+    if split <= 0 or split >= obs.shape[1]:
+        return fn(obs, state)[0]
+    a, s = fn(obs[:, :split], state)
+    s = None if s is None else (s[0].detach(), s[1].detach())
+    return torch.cat([a, fn(obs[:, split:], s)[0]], 1)
+
+
+def ref_losses(a, c, at, ct, obs, act, rew, term, train, gamma, states, split):
+    """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules."""
+    t = act.shape[1]
+    sa, sc = states
+    with torch.no_grad():
+        mu_t = _run(at, obs, sa, 0)
+        z_t = _run(ct.history, obs, sc, 0)
+        y = rew + gamma * (1 - term) * ct.head(z_t[:, 1:], mu_t[:, 1:])
+    z = _run(c.history, obs[:, :t], sc, split)
+    mu = _run(a, obs[:, :t], sa, split)
+    n = train.sum().clamp(min=1)
+    lc = (train * (c.head(z, act) - y) ** 2).sum() / n
+    for p in c.parameters():
+        p.requires_grad_(False)
+    la = -(train * c.head(z.detach(), mu)).sum() / n
+    for p in c.parameters():
+        p.requires_grad_(True)
+    return lc, la
+
+
+def stacked_name(name: str) -> str:
+    """The stacked tensor's name of a plain module's parameter."""
+    fixed = {"lstm.weight_ih_l0": "lstm.w_ih", "lstm.weight_hh_l0": "lstm.w_hh", "lstm.bias_ih_l0": "lstm.b"}
+    if name in fixed:
+        return fixed[name]
+    layer, kind = name.rsplit(".", 1)
+    return layer.replace(".", "") + (".w" if kind == "weight" else ".b")
+
+
+def stacked_grad(name: str, grad: torch.Tensor) -> torch.Tensor:
+    """A plain module parameter's gradient in the stacked tensor's layout (transposed weights, one
+    (1, out) bias row, LSTM gates in :func:`learned.ddpg.nets.gate_order`)."""
+    g = grad.T if grad.dim() == 2 else grad[None]
+    if name.startswith("lstm."):
+        g = g[:, gate_order(g.shape[1] // 4)]
+    return g
