@@ -22,9 +22,9 @@ from learned.ddpg.nets import NetShape, init_nets
 from learned.ddpg.reference import RefActor, RefCritic, ref_losses
 from learned.ddpg.trainer import make_optimizer
 
-#: (B sequences, T steps) per preset: cpu on the open 12×12 world (batch 16, episodes ≤ 48 steps,
-#: about 24 when they reach); paper: Table 5's 2N = 40 sequences of 100 steps.
-SIZES = {"cpu": (16, 24), "paper": (40, 100)}
+#: (B sequences, T steps) per preset: cpu, its batch of 8 windows of 8 steps after a burn-in of 4;
+#: paper: Table 5's 2N = 40 sequences of 100 steps (whole episodes on a 25 × 25 world).
+SIZES = {"cpu": (8, 12), "paper": (40, 100)}
 
 
 def _data(m: int, b: int, t: int, d: int) -> tuple[torch.Tensor, ...]:
@@ -88,7 +88,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, default=100)
     ap.add_argument("--preset", action="append", choices=sorted(SIZES), help="repeatable; default cpu and paper")
-    ap.add_argument("--groups", default="1,5,10,20,100", help="group sizes to sweep (cpu preset)")
+    ap.add_argument("--groups", default="1,5,10,20,50,100", help="group sizes to sweep (cpu preset)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--paper-agents", type=int, default=10,
                     help="agents actually timed at the paper size (rates are per agent, so they scale)")

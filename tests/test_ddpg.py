@@ -137,7 +137,8 @@ def test_feed_forward_trains_and_evaluates():
 @pytest.mark.parametrize("kw", [{"lstm": -1}, {"bptt": "truncated"}, {"tau": 0.0}, {"tau": 2.0}, {"gamma": 1.5},
                                 {"lr_actor": 0}, {"actor_hidden": ()}, {"batch_size": 0}, {"group_size": 0},
                                 {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
-                                {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8}])
+                                {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8},
+                                {"warmup": "random"}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         DDPGConfig(**kw)

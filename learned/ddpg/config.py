@@ -54,6 +54,7 @@ class DDPGConfig:
     sigma_start: float = 1.0                     # Gaussian exploration noise in the normalised box [-1, 1]²
     sigma_min: float = 0.05
     sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
+    warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: noisy μ or uniform (SB3's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
     crash: Literal["end", "refuse"] = "end"
@@ -91,6 +92,8 @@ class DDPGConfig:
                 _positive_int(name, getattr(self, name))
         if not 0.0 <= self.sigma_min <= self.sigma_start:
             raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
+        if self.warmup not in ("policy", "uniform"):
+            raise ParameterError(f"warmup must be 'policy' or 'uniform', got {self.warmup!r}")
         if self.crash not in ("end", "refuse"):
             raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
         if self.map not in ("known", "observed"):
@@ -142,9 +145,9 @@ class DDPGConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "cpu": {"actor_hidden": (64, 64), "lstm": 64, "critic_pre": (64,), "critic_hidden": (64,),
-            "bptt": "episode", "batch_size": 16, "capacity": 100_000, "update_every": 4,
-            "lr_actor": 1e-3, "lr_critic": 1e-3, "tau": 0.005, "target_every": 1,
-            "episodes": 300, "learning_starts": 500},
+            "bptt": "window", "window": 8, "burn_in": 4, "batch_size": 8, "capacity": 100_000, "update_every": 4,
+            "lr_actor": 1e-4, "lr_critic": 1e-3, "tau": 0.005, "target_every": 1, "episodes": 300,
+            "learning_starts": 500, "group_size": 50},
 }
 
 

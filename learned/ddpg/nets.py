@@ -175,7 +175,7 @@ class _SequenceLSTM(torch.autograd.Function):
         da = torch.empty_like(act)
         dh_next = dh_last if dh_last is not None else act.new_zeros(m, b, hw)
         dc_next = dc_last if dc_last is not None else act.new_zeros(m, b, hw)
-        w_t = w_hh.transpose(1, 2)
+        w_t = w_hh.transpose(1, 2).contiguous()
         for k in range(t - 1, -1, -1):
             a = act[:, :, k]
             dh = dout[:, :, k] + dh_next if dout is not None else dh_next

@@ -12,6 +12,7 @@ Per lockstep step, for every agent still training:
 
 1. the actor's action μ(h_t) on its observation and recurrent state, plus Gaussian noise σ·z in
    the normalised box (clipped to [-1, 1]²), mapped to [v, ϑ] (:func:`learned.ddpg.nets.to_env_action`);
+   with ``warmup = uniform``, before learning starts, a uniform point of the box instead (SB3's warm-up);
 2. the env step; the transition stored in the agent's sequence replay (with the recurrent states
    the agent entered o_t with, in window mode); the actor's state reset where the episode ended;
 3. once ``learning_starts`` lockstep steps are done (every agent has stored at least as many
@@ -106,9 +107,10 @@ class AgentGroup:
     def size(self) -> int:
         return len(self.ids)
 
-    def act(self, obs: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Noisy normalised actions (G, 2) on observations (G, d), and the states entered with
-        (G, 4, H) in window mode (else None). Advances the acting states."""
+    def act(self, obs: np.ndarray, sigma: np.ndarray, uniform: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Noisy normalised actions (G, 2) on observations (G, d) (``uniform``: uniform in the box
+        instead, from the same stream), and the states entered with (G, 4, H) in window mode (else
+        None). Advances the acting states."""
         o = torch.from_numpy(obs)[:, None, None, :]
         stored = None
         with torch.no_grad():
@@ -116,6 +118,8 @@ class AgentGroup:
                 stored = torch.cat([x[:, 0, None] for x in (*self.a_state, *self.c_state)], dim=1).numpy()
                 _, self.c_state = critic_history(self.critic, self.shape, o, self.c_state)
             mu, self.a_state = actor(self.actor, self.shape, o, self.a_state)
+        if uniform:
+            return (2.0 * self.explore.uniform(2) - 1.0).astype(np.float32), stored
         noisy = mu[:, 0, 0].numpy().astype(np.float64) + sigma[:, None] * gaussian(self.explore)
         return np.clip(noisy, -1.0, 1.0).astype(np.float32), stored
 
@@ -232,8 +236,9 @@ class BatchedDDPGTrainer:
             actions = np.zeros((M, 2))
             norm: list[tuple[np.ndarray, np.ndarray | None]] = []
             sigma = cfg.sigma(done_eps)
+            uniform = cfg.warmup == "uniform" and env_steps < cfg.learning_starts
             for g in self.groups:
-                a, stored = g.act(obs[g.ids], sigma[g.ids])
+                a, stored = g.act(obs[g.ids], sigma[g.ids], uniform)
                 norm.append((a, stored))
                 actions[g.ids] = to_env_action(a, v_max)
             st = self.env.step(actions)
