@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import resource
 import time
+from typing import Callable
 
 import torch
 
@@ -51,6 +52,11 @@ def batched_rate(shape: NetShape, cfg, m: int, group: int, b: int, t: int, repea
             (lc.sum() + la.sum()).backward()
             opt.step()
 
+    return _rate(once, m, repeat)
+
+
+def _rate(once: Callable[[], None], m: int, repeat: int) -> float:
+    """Agent-updates per CPU second of ``once`` (an update of ``m`` agents), after one untimed call."""
     once()
     t0 = time.process_time()
     for _ in range(repeat):
@@ -77,11 +83,7 @@ def reference_rate(shape: NetShape, cfg, m: int, b: int, t: int, repeat: int) ->
             (lc + la).backward()
             opt.step()
 
-    once()
-    t0 = time.process_time()
-    for _ in range(repeat):
-        once()
-    return m * repeat / (time.process_time() - t0)
+    return _rate(once, m, repeat)
 
 
 def main() -> None:

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+import numpy as np
 import torch
 
 Net = dict[str, torch.Tensor]      # name -> stacked (M, ...) tensor
@@ -237,10 +238,8 @@ def critic_head(net: Net, shape: NetShape, z: torch.Tensor, action: torch.Tensor
     return _linear(net, "out", x).reshape(m, b, t)
 
 
-def to_env_action(u: torch.Tensor | "np.ndarray", v_max: float) -> "np.ndarray":  # noqa: F821
+def to_env_action(u: torch.Tensor | np.ndarray, v_max: float) -> np.ndarray:
     """Normalised actions (…, 2) in [-1, 1]² → env actions [v, ϑ]: v = (u₀ + 1) v_max / 2, ϑ = π u₁."""
-    import numpy as np
-
     u = np.asarray(u, dtype=np.float64)
     return np.stack([(u[..., 0] + 1.0) * 0.5 * v_max, u[..., 1] * np.pi], axis=-1)
 

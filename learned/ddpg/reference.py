@@ -3,10 +3,12 @@ written out from Algorithm 3 (misprints corrected) — the reference the batched
 against (tests/test_ddpg.py) and timed against (benchmarks/ddpg.py)."""
 from __future__ import annotations
 
+from typing import Any, Callable
+
 import torch
 from torch import nn
 
-from .nets import Net, gate_order
+from .nets import Net, NetShape, gate_order
 
 
 def _linear(net: Net, name: str, k: int) -> nn.Linear:
@@ -35,13 +37,13 @@ def _lstm(net: Net, k: int) -> nn.LSTM:
 class RefActor(nn.Module):
     """Agent k's actor as plain modules."""
 
-    def __init__(self, net, shape, k):
+    def __init__(self, net: Net, shape: NetShape, k: int) -> None:
         super().__init__()
         self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.actor_hidden)))
         self.lstm = _lstm(net, k) if shape.lstm else None
         self.out = _linear(net, "out", k)
 
-    def forward(self, obs, state=None):  # obs (B, T, d)
+    def forward(self, obs: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:  # obs (B, T, d)
         x = obs
         for f in self.fc:
             x = torch.relu(f(x))
@@ -51,14 +53,16 @@ class RefActor(nn.Module):
 
 
 class RefCritic(nn.Module):
-    def __init__(self, net, shape, k):
+    """Agent k's critic as plain modules: ``history`` gives z_t, ``head`` Q([z_t, a_t])."""
+
+    def __init__(self, net: Net, shape: NetShape, k: int) -> None:
         super().__init__()
         self.pre = nn.ModuleList(_linear(net, f"pre{i}", k) for i in range(len(shape.critic_pre))) if shape.lstm else []
         self.lstm = _lstm(net, k) if shape.lstm else None
         self.fc = nn.ModuleList(_linear(net, f"fc{i}", k) for i in range(len(shape.critic_hidden)))
         self.out = _linear(net, "out", k)
 
-    def history(self, obs, state=None):
+    def history(self, obs: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:
         if self.lstm is None:
             return obs, None
         x = obs
@@ -66,14 +70,15 @@ class RefCritic(nn.Module):
             x = torch.relu(f(x))
         return self.lstm(x, state)
 
-    def head(self, z, a):
+    def head(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         x = torch.cat([z, a], -1)
         for f in self.fc:
             x = torch.relu(f(x))
         return self.out(x)[..., 0]
 
 
-def _run(fn, obs, state, split):
+def _run(fn: Callable[..., Any], obs: torch.Tensor, state: Any, split: int) -> torch.Tensor:
+    """``fn`` over the time axis (dim 1), the state detached after ``split`` steps."""
     if split <= 0 or split >= obs.shape[1]:
         return fn(obs, state)[0]
     a, s = fn(obs[:, :split], state)
@@ -81,7 +86,9 @@ def _run(fn, obs, state, split):
     return torch.cat([a, fn(obs[:, split:], s)[0]], 1)
 
 
-def ref_losses(a, c, at, ct, obs, act, rew, term, train, gamma, states, split):
+def ref_losses(a: RefActor, c: RefCritic, at: RefActor, ct: RefCritic, obs: torch.Tensor, act: torch.Tensor,
+               rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor, gamma: float, states: Any,
+               split: int) -> tuple[torch.Tensor, torch.Tensor]:
     """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules."""
     t = act.shape[1]
     sa, sc = states

@@ -40,7 +40,7 @@ from worldgen.world import World
 from learned.batched_uav import BatchedUAVEnv
 from learned.dqn.numerics import flush_denormals
 from learned.gridenv import RolloutResult, reward_config_dict
-from learned.lockstep import EpisodeCurves, Progress, TrainResult, check_gamma
+from learned.lockstep import EpisodeCurves, LockstepTrainer, Progress, TrainResult, check_gamma
 from learned.metrics import episodes_to_converge
 from learned.rewards import RewardConfig
 from learned.rng import EXPLORE, INIT, SAMPLE, AgentStreams, stream_key
@@ -288,12 +288,8 @@ class BatchedDDPGTrainer:
                            rollout, agent_steps, env_steps, wall, reward_config_dict(self.reward_config),
                            extra={"actor_loss": loss_arr[:, 1], "shape": self.shape})
 
-    def _snapshot(self, env_steps: int, agent_steps: int, done_eps: np.ndarray, success: np.ndarray,
-                  t0: float) -> Progress:
-        w = self.cfg.converge_window
-        vals = [success[k, max(0, n - w):n].mean() for k, n in enumerate(done_eps) if n > 0]
-        return Progress(env_steps, agent_steps, done_eps.copy(), float(np.mean(vals)) if vals else 0.0,
-                        time.perf_counter() - t0, self.cfg.episodes)
+    #: The progress snapshot of the grid trainers (reads ``cfg.converge_window`` and ``cfg.episodes``).
+    _snapshot = LockstepTrainer._snapshot
 
 
 class DDPGPolicy:
