@@ -1,0 +1,60 @@
+"""DDPG learning proof and cell timing: M agents of a preset on one world and reward; prints progress,
+the greedy outcomes, how often training reached the goal, and the wall time.
+
+    python benchmarks/ddpg_learning.py --reward potential --agents 20 [--world trap:size=12,traps=0,walls=0]
+    python benchmarks/ddpg_learning.py --reward potential --rs soft --world env1 --agents 100 --steps 1500
+
+``--steps N`` stops after N lockstep steps and prints the time per lockstep step while learning
+(the 100-agent cell's cost); ``--set key=value`` overrides a preset field (JSON values).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+
+import numpy as np
+import torch
+
+from learned.ddpg import BatchedDDPGTrainer, preset
+from learned.rewards import RewardConfig
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--world", default="trap:size=12,traps=0,walls=0")
+    ap.add_argument("--reward", choices=("traditional", "potential"), default="potential",
+                    help="traditional, or cumulative under the potential reading with goal_phi = map")
+    ap.add_argument("--rs", choices=("none", "hard", "soft"), default="none")
+    ap.add_argument("--agents", type=int, default=20)
+    ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
+    rc = (RewardConfig(model="traditional", rs=a.rs) if a.reward == "traditional"
+          else RewardConfig(model="cumulative", reading="potential", goal_phi="map", rs=a.rs))
+    cfg = preset(a.preset, **over)
+    marks: dict[int, float] = {}
+
+    def progress(p) -> None:
+        marks[p.env_steps] = p.elapsed_s
+        print(f"t={p.elapsed_s:.0f}s steps={p.env_steps} episodes={p.episodes_done.mean():.0f} "
+              f"success={p.recent_success:.2f}", flush=True)
+
+    res = BatchedDDPGTrainer(a.world, cfg, list(range(a.agents)), rc).run(progress, 500, a.steps)
+    s = res.success
+    print(f"{a.world} {a.reward} rs={a.rs} {a.agents} agents {a.preset} {over}: greedy {res.outcome_counts()}; "
+          f"training episodes at the goal {int(s.sum())} / {int((res.steps > 0).sum())}; agents that ever reached "
+          f"{int(s.any(1).sum())}; lockstep steps {res.env_steps}; wall {res.wall_s:.0f} s")
+    late = [k for k in sorted(marks) if k > cfg.resolved(res.world).learning_starts]
+    if len(late) >= 2:
+        per = (marks[late[-1]] - marks[late[0]]) / (late[-1] - late[0])
+        print(f"{per * 1e3:.1f} ms per lockstep step while learning; mean episode length "
+              f"{np.mean(res.steps[res.steps > 0]):.1f}")
+    print(f"peak resident memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
