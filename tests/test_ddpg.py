@@ -1,0 +1,213 @@
+"""The batched DDPG trainer against a plain per-agent reference (nn.LSTM / nn.Linear), its agents'
+independence from their batch-mates, determinism, the replay's sequences and bad configs."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from learned.ddpg import DDPGConfig, preset, train_ddpg
+from learned.ddpg.losses import ddpg_losses
+from learned.ddpg.nets import NetShape, actor, init_nets
+from learned.ddpg.reference import RefActor, RefCritic, ref_losses, stacked_grad, stacked_name
+from learned.ddpg.replay import SequenceReplay
+from learned.rewards import RewardConfig
+from worldgen.errors import ParameterError
+from worldgen.registry import load_world
+
+OPEN = "trap:size=12,traps=0,walls=0"
+SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,))
+FF = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=0, critic_pre=(), critic_hidden=(6,))
+
+
+def _batch(m, b, t, d, seed):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.rand(m, b, t + 1, d, generator=g)
+    act = torch.rand(m, b, t, 2, generator=g) * 2 - 1
+    rew = torch.randn(m, b, t, generator=g)
+    term = (torch.rand(m, b, t, generator=g) < 0.2).float()
+    train = (torch.rand(m, b, t, generator=g) < 0.8).float()
+    return obs, act, rew, term, train
+
+
+@pytest.mark.parametrize("shape,split,stored", [(SHAPE, 0, False), (SHAPE, 3, True), (FF, 0, False)])
+def test_losses_and_gradients_match_plain_modules(shape, split, stored):
+    m, b, t = 3, 4, 7
+    online = init_nets(shape, [1, 2, 3], [4, 5, 6])
+    target = init_nets(shape, [7, 8, 9], [10, 11, 12])
+    for p in list(online[0].values()) + list(online[1].values()):
+        p.requires_grad_(True)
+    obs, act, rew, term, train = _batch(m, b, t, shape.obs_dim, 0)
+    states = (None, None)
+    if stored:
+        g = torch.Generator().manual_seed(1)
+        states = tuple((torch.randn(m, b, shape.lstm, generator=g), torch.randn(m, b, shape.lstm, generator=g))
+                       for _ in range(2))
+    lc, la = ddpg_losses(*online, *target, shape, obs, act, rew, term, train, 0.95, states, split)
+    (lc.sum() + la.sum()).backward()
+    for k in range(m):
+        a, c = RefActor(online[0], shape, k), RefCritic(online[1], shape, k)
+        at, ct = RefActor(target[0], shape, k), RefCritic(target[1], shape, k)
+        sk = tuple(None if s is None else (s[0][k][None].contiguous(), s[1][k][None].contiguous()) for s in states)
+        rc, ra = ref_losses(a, c, at, ct, obs[k], act[k], rew[k], term[k], train[k], 0.95, sk, split)
+        assert torch.allclose(lc[k], rc, rtol=1e-5, atol=1e-6) and torch.allclose(la[k], ra, rtol=1e-5, atol=1e-6)
+        (rc + ra).backward()
+        for ref, net in ((a, online[0]), (c, online[1])):
+            for name, p in ref.named_parameters():
+                if name == "lstm.bias_hh_l0":
+                    continue
+                got = net[stacked_name(name)].grad[k]
+                want = stacked_grad(name, p.grad)
+                assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (name, (got - want).abs().max())
+
+
+def test_lstm_backward_passes_gradcheck():
+    from learned.ddpg.nets import _SequenceLSTM
+
+    g = torch.Generator().manual_seed(3)
+    args = [torch.randn(*s, generator=g, dtype=torch.float64, requires_grad=True)
+            for s in ((2, 3, 4, 20), (2, 3, 5), (2, 3, 5), (2, 5, 20))]
+    assert torch.autograd.gradcheck(_SequenceLSTM.apply, args)
+
+
+def test_actor_output_matches_plain_modules_step_by_step():
+    a, _ = init_nets(SHAPE, [3, 4], [5, 6])
+    obs = torch.rand(2, 1, 9, SHAPE.obs_dim, generator=torch.Generator().manual_seed(2))
+    full, _ = actor(a, SHAPE, obs)
+    state, steps = None, []
+    for t in range(9):  # the acting path: one step at a time with the carried state
+        out, state = actor(a, SHAPE, obs[:, :, t:t + 1], state)
+        steps.append(out)
+    assert torch.allclose(torch.cat(steps, 2), full, atol=1e-6)
+    for k in range(2):
+        ref, _ = RefActor(a, SHAPE, k)(obs[k])
+        assert torch.allclose(full[k], ref, atol=1e-6)
+
+
+def test_init_follows_pytorch_default_bounds():
+    a, c = init_nets(SHAPE, [1], [2])
+    assert a["fc0.w"].abs().max() <= 1 / np.sqrt(7) and a["fc0.w"].abs().max() > 0.5 / np.sqrt(7)
+    assert a["lstm.w_hh"].abs().max() <= 1 / np.sqrt(4) and a["lstm.b"].abs().max() <= 2 / np.sqrt(4)
+    assert not torch.equal(init_nets(SHAPE, [1], [2])[0]["fc0.w"], init_nets(SHAPE, [3], [2])[0]["fc0.w"])
+
+
+def test_replay_sequences_stay_in_their_episode():
+    r = SequenceReplay(2, 1000, 1, initial=4)
+    # agent 0: episodes of 3 and 2 steps; agent 1: one of 5 steps (truncated)
+    ends = [[0, 0, 1, 0, 1], [0, 0, 0, 0, 1]]
+    for t in range(5):
+        obs = np.array([[10 * t], [100 + t]], np.float32)
+        done = np.array([ends[0][t], ends[1][t]], bool)
+        r.add(obs, np.zeros((2, 2)), np.array([t, t]), np.array([done[0], False]), done, obs + 0.5)
+    assert list(r.size) == [7, 6]
+    b = r.sample(np.full((2, 1), 0.99), "episode", 10)   # the last slot: agent 0's second episode
+    assert b.mask[0, 0].tolist()[:3] == [True, True, False] and b.obs[0, 0, :3, 0].tolist() == [30, 40, 40.5]
+    assert b.mask[1, 0].sum() == 5 and b.obs[1, 0, 5, 0] == 104.5 and b.term[1, 0].sum() == 0
+    b = r.sample(np.full((2, 1), 0.3), "window", 2, burn_in=1)   # agent 0's slot 2: its first episode's last step
+    assert b.obs[0, 0, 0, 0] == 20 and b.mask[0, 0].tolist() == [True, False, False]
+    assert b.train[0, 0].tolist() == [False, False, False]   # a stored state, not fresh: burn-in is not trained
+
+
+def test_agent_independent_of_batch_mates():
+    cfg = preset("cpu", episodes=6, learning_starts=40, update_every=2, group_size=3)
+    rc = RewardConfig(model="cumulative", reading="potential")
+    alone = train_ddpg(OPEN, cfg, [11], rc)
+    mates = train_ddpg(OPEN, cfg, [5, 11, 7], rc)
+    diff = max(float((alone.params[k][0] - mates.params[k][1]).abs().max()) for k in alone.params)
+    assert diff <= 1e-5, diff
+    assert np.array_equal(alone.success[0], mates.success[1]) and np.array_equal(alone.steps[0], mates.steps[1])
+    assert mates.params["out.w"][0].ne(mates.params["out.w"][1]).any()
+
+
+def test_same_seed_same_result_window_mode():
+    cfg = preset("cpu", episodes=4, learning_starts=40, bptt="window", window=4, burn_in=2, group_size=2)
+    a = train_ddpg(OPEN, cfg, [1, 2, 3])
+    b = train_ddpg(OPEN, cfg, [1, 2, 3])
+    assert all(torch.equal(a.params[k], b.params[k]) for k in a.params)
+    assert np.array_equal(a.returns, b.returns) and np.isfinite(a.losses[~np.isnan(a.losses)]).all()
+    assert a.losses.shape[0] > 0 and [o.value for o in a.rollout.outcomes] == [o.value for o in b.rollout.outcomes]
+
+
+def test_feed_forward_trains_and_evaluates():
+    res = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=0), [4, 5])
+    assert res.success.shape == (2, 3) and len(res.rollout.outcomes) == 2 and "lstm.w_ih" not in res.params
+    assert np.nanmin(res.epsilon) >= 0.05 and res.epsilon[0, 0] == 1.0
+
+
+@pytest.mark.parametrize("kw", [{"lstm": -1}, {"bptt": "truncated"}, {"tau": 0.0}, {"tau": 2.0}, {"gamma": 1.5},
+                                {"lr_actor": 0}, {"actor_hidden": ()}, {"batch_size": 0}, {"group_size": 0},
+                                {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
+                                {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8},
+                                {"warmup": "random"}])
+def test_bad_config_is_parameter_error(kw):
+    with pytest.raises(ParameterError):
+        DDPGConfig(**kw)
+
+
+def test_bad_preset_and_gamma_mismatch():
+    with pytest.raises(ParameterError):
+        preset("gpu")
+    with pytest.raises(ParameterError):
+        train_ddpg(OPEN, preset("cpu", episodes=1, gamma=0.9), [1], RewardConfig(reading="potential", gamma=0.95))
+
+
+EXP = """
+name = "ddpg"
+worlds = ["trap:size=12,traps=0,walls=0"]
+[[agent]]
+algo = "ddpg"
+label = "DDPG-RS-SD"
+agents = 2
+config = { reward = "cumulative", reading = "potential", rs = "soft", episodes = 3, learning_starts = 20, lstm = 8 }
+"""
+
+
+def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
+    from evaluation.experiment import parse_experiment, validate
+    from evaluation.runner import run_experiment
+    from evaluation.store import Store
+
+    store = Store(tmp_path / "t.db")
+    exp = validate(parse_experiment(EXP, "ddpg.toml"))
+    summary = run_experiment(exp, store, jobs=1, show_progress=False)
+    assert summary.done_runs == 2 and summary.error_runs == 0
+    rows = sorted(store.runs(trajectories=True), key=lambda r: r["seed"])
+    direct = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=8), [0, 1],
+                        RewardConfig(model="cumulative", reading="potential", rs="soft"))
+    for k, r in enumerate(rows):
+        # the planner's rollout (through ContinuousAgentPlanner, re-checked by the harness) is the batched one
+        assert r["planner"] == "ddpg" and r["outcome"] == direct.rollout.outcomes[k].value
+        np.testing.assert_allclose(np.asarray(r["trajectory"])[: len(direct.rollout.paths[k]), :2],
+                                   direct.rollout.paths[k] / load_world(OPEN).cell_size, atol=1e-9)
+    assert exp.cells()[0].entry.config()["resolved"]["preset"] == "cpu"
+
+
+def test_cli_train_ddpg_end_to_end(tmp_path, capsys):
+    import json
+
+    from evaluation.cli.main import main
+
+    out = tmp_path / "run"
+    code = main(["train", OPEN, "--agent", "ddpg", "--reward", "cumulative", "--rs", "soft", "--agents", "2",
+                 "--episodes", "3", "--preset", "cpu", "--batch-size", "4", "-o", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["agents"] == 2 and s["reached"] + s["trapped"] + s["crashed"] == 2
+    assert s["config"]["lstm"] == 64 and s["config"]["batch_size"] == 4 and s["reward"]["rs"] == "soft"
+    saved = torch.load(out / "actors.pt", weights_only=True)
+    assert saved["params"]["out.w"].shape == (2, 64, 2) and np.load(out / "curves.npz")["epsilon"].shape == (2, 3)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--agent", "ddpg", "--head", "action-out"], ["--agent", "ddpg", "--step-cap", "HW"],
+    ["--agent", "ddpg", "--settings", "competent"], ["--preset", "cpu"], ["--agent", "ddpg", "--preset", "gpu"],
+    ["--agent", "ddpg", "--bptt", "none"], ["--agent", "ddpg", "--batch-size", "0"],
+])
+def test_cli_ddpg_bad_input_exits_2(argv, capsys):
+    from evaluation.cli.main import main
+
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["train", OPEN, *argv]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err
