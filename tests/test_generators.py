@@ -177,7 +177,7 @@ def test_trap_family_canonical_name_round_trip() -> None:
     assert odd.name == "trap:size=30,traps=3,depth=5,opening=6,thickness=2,walls=0,clutter=0.15,seed=1"
     assert load_world(odd.name).content_hash() == odd.content_hash()
     assert odd.metadata["params"] == {"size": 30, "traps": 3, "depth": 5, "opening": 6, "thickness": 2,
-                                      "walls": 0, "clutter": 0.15, "seed": 1}
+                                      "walls": 0, "clutter": 0.15, "start_inside": 0, "seed": 1}
     json.dumps(odd.metadata)
     scaled = resolve("trap:seed=2,cell=2.5,alt=30").world
     assert scaled.cell_size == 2.5 and scaled.altitude == 30.0
@@ -243,6 +243,78 @@ def test_trap_family_bad_parameters(kwargs: dict) -> None:
 def test_trap_family_bad_specs(spec: str) -> None:
     with pytest.raises(ParameterError):
         resolve(spec)
+
+
+#: Content hashes, start and goal of existing specs, recorded before ``start_inside`` existed:
+#: a new parameter must not change a world that does not use it (stored runs are keyed by them).
+EXISTING_SPECS = {
+    "trap:seed=7": ("151bcdb825df9140", (2, 35), (36, 1)),
+    "trap:size=16,traps=1,walls=0,seed=0": ("73805e9a6034871d", (14, 14), (2, 2)),
+    "trap:size=30,clutter=0.15,walls=0,depth=5,opening=6,thickness=2,seed=1": ("9af8b5aad1a67ba8", (2, 27), (28, 2)),
+    "trap:size=64,traps=5,walls=4,clutter=0.1,seed=3": ("c6ab601e26cf5621", (8, 2), (57, 55)),
+    "trap:size=16,traps=1,walls=0,depth=8,opening=3,seed=4": ("562fd7a27c93bcef", (14, 1), (1, 13)),
+}
+
+
+@pytest.mark.parametrize("spec", sorted(EXISTING_SPECS))
+def test_existing_trap_specs_hash_as_before(spec: str) -> None:
+    w = resolve(spec).world
+    assert (w.content_hash(), w.start, w.goal) == EXISTING_SPECS[spec]
+    assert "start_inside" not in w.name
+    assert resolve(spec + ",start_inside=0").world.content_hash() == EXISTING_SPECS[spec][0]
+
+
+def free_run(occ: np.ndarray, cell: Cell, d: tuple[int, int]) -> int:
+    """Free cells from ``cell`` (excluded) in direction ``d`` before an obstacle or the map edge."""
+    r, c = cell
+    n = 0
+    while 0 <= r + d[0] < occ.shape[0] and 0 <= c + d[1] < occ.shape[1] and not occ[r + d[0], c + d[1]]:
+        r, c, n = r + d[0], c + d[1], n + 1
+    return n
+
+
+def test_start_inside_hand_checked() -> None:
+    w = resolve("trap:size=16,traps=1,walls=0,depth=6,opening=3,start_inside=1,seed=0").world
+    assert w.name == "trap:size=16,traps=1,depth=6,walls=0,start_inside=1,seed=0"
+    # the U opens south (rows 2-7 of columns 7-9 are the pocket, row 1 its base): start mid-base
+    assert w.start == (2, 8) and w.goal == (2, 2)
+    assert w.occ[1, 6:11].all() and w.occ[2:8, 6].all() and w.occ[2:8, 10].all() and not w.occ[2:9, 7:10].any()
+    assert w.metadata["layout"]["start_inside"] == {"outside_start": [1, 1], "trap": 0}
+
+
+@pytest.mark.parametrize("depth,opening,seed", [(1, 3, 0), (3, 3, 1), (5, 4, 2), (9, 3, 3), (4, 1, 4), (7, 2, 5)])
+def test_start_inside_is_the_bottom_of_the_pocket_facing_its_mouth(depth: int, opening: int, seed: int) -> None:
+    out = trap_world(size=16, traps=1, walls=0, depth=depth, opening=opening, seed=seed)
+    w = trap_world(size=16, traps=1, walls=0, depth=depth, opening=opening, seed=seed, start_inside=1)
+    # no random number is drawn for it: the same map and goal, only the start moves
+    assert np.array_equal(w.occ, out.occ) and w.goal == out.goal and w.start != out.start
+    runs = {d: free_run(w.occ, w.start, d) for d in ((-1, 0), (1, 0), (0, -1), (0, 1))}
+    ahead = max(runs, key=runs.get)
+    behind = (-ahead[0], -ahead[1])
+    side = [n for d, n in runs.items() if d not in (ahead, behind)]
+    assert runs[ahead] >= depth and runs[ahead] > max(side)  # the mouth straight ahead, then open space
+    assert runs[behind] == 0  # the trap's base right behind the start
+    assert sorted(side) == sorted([opening // 2, opening - 1 - opening // 2])  # mid-opening, arms either side
+    assert is_reachable(w)
+
+
+@pytest.mark.parametrize("kwargs,needle", [
+    ({"start_inside": 2}, "start_inside=2"), ({"start_inside": -1}, "start_inside=-1"),
+    ({"start_inside": True}, "start_inside=True"), ({"start_inside": 1, "traps": 0}, "traps=0"),
+    ({"start_inside": 1, "size": 16, "traps": 1, "walls": 0, "depth": 11, "seed": 0}, "no U-trap could be placed"),
+])
+def test_start_inside_bad_values(kwargs: dict, needle: str) -> None:
+    with pytest.raises(ParameterError, match=needle):
+        trap_world(**kwargs)
+    spec = "trap:" + ",".join(f"{k}={v}" for k, v in kwargs.items())
+    if not isinstance(kwargs["start_inside"], bool):
+        with pytest.raises(ParameterError, match=needle):
+            resolve(spec)
+
+
+def test_start_inside_bad_spec_text() -> None:
+    with pytest.raises(ParameterError, match="start_inside"):
+        resolve("trap:start_inside=yes")
 
 
 def test_unknown_world_name() -> None:

@@ -218,9 +218,10 @@ class TrapParams:
     walls: int
     clutter: float
     seed: int
+    start_inside: int = 0
 
     #: key order of the canonical name
-    KEYS = ("size", "traps", "depth", "opening", "thickness", "walls", "clutter", "seed")
+    KEYS = ("size", "traps", "depth", "opening", "thickness", "walls", "clutter", "start_inside", "seed")
 
     def as_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.KEYS}
@@ -241,7 +242,7 @@ DEFAULT_THICKNESS = 1
 
 
 def _validate(size: int, traps: int, depth: int | None, opening: int | None, thickness: int, walls: int,
-              clutter: float, seed: int) -> TrapParams:
+              clutter: float, seed: int, start_inside: int = 0) -> TrapParams:
     def _int(key: str, v: Any) -> int:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise ParameterError(f"trap: parameter {key}={v!r}: expected an integer")
@@ -270,6 +271,11 @@ def _validate(size: int, traps: int, depth: int | None, opening: int | None, thi
     clutter = float(clutter)
     if not 0.0 <= clutter <= 0.5:
         raise ParameterError(f"trap: parameter clutter={clutter}: must be between 0 and 0.5")
+    start_inside = _int("start_inside", start_inside)
+    if start_inside not in (0, 1):
+        raise ParameterError(f"trap: parameter start_inside={start_inside}: must be 0 or 1")
+    if start_inside and traps == 0:
+        raise ParameterError("trap: parameter start_inside=1 needs a trap to start in (traps=0)")
     room = size - 4  # a trap keeps at least 2 cells to the map edge on each side
     if depth + thickness > room:
         raise ParameterError(f"trap: depth={depth} with thickness={thickness} is deeper than a size={size} map allows "
@@ -277,13 +283,13 @@ def _validate(size: int, traps: int, depth: int | None, opening: int | None, thi
     if opening + 2 * thickness > room:
         raise ParameterError(f"trap: opening={opening} with thickness={thickness} is wider than a size={size} map allows "
                              f"(opening + 2*thickness must be at most {room})")
-    return TrapParams(size, traps, depth, opening, thickness, walls, clutter, seed)
+    return TrapParams(size, traps, depth, opening, thickness, walls, clutter, seed, start_inside)
 
 
 def canonical_trap_name(p: TrapParams) -> str:
     """``trap:size=..,traps=..,[non-default keys..],seed=..``: equal parameters give equal names."""
     defaults = {"depth": default_depth(p.size), "opening": default_opening(p.size), "thickness": DEFAULT_THICKNESS,
-                "walls": DEFAULT_WALLS, "clutter": 0.0}
+                "walls": DEFAULT_WALLS, "clutter": 0.0, "start_inside": 0}
     parts = []
     for k in TrapParams.KEYS:
         v = getattr(p, k)
@@ -345,7 +351,7 @@ def _carve(occ: np.ndarray, cost: np.ndarray, start: Cell, goal: Cell) -> np.nda
 
 def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening: int | None = None,
                walls: int = DEFAULT_WALLS, clutter: float = 0.0, seed: int = 0, thickness: int = DEFAULT_THICKNESS,
-               cell_size: float = CELL_SIZE_M, altitude: float = ALTITUDE_M) -> World:
+               cell_size: float = CELL_SIZE_M, altitude: float = ALTITUDE_M, start_inside: int = 0) -> World:
     """A seeded trap-prone world: U-traps facing the start along the start→goal line, long walls, clutter.
 
     Layout, all drawn from ``numpy.random.default_rng(seed)`` in a fixed order:
@@ -366,11 +372,20 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
     6. the whole map is turned by one of the 8 symmetries of the square (drawn), so the family is
        not always top-left to bottom-right.
 
-    The start and goal cells and their 8 neighbours are never obstacles. Raises
+    ``start_inside = 1`` moves the start, after step 4 and before the repair, to the bottom of the
+    first placed U-trap: the pocket cell farthest from the mouth, in the middle of the opening, so
+    the mouth lies straight ahead of it and the goal (which the trap's base faces) behind the base;
+    every planner must first leave the pocket, moving away from the goal. The pocket is cleared of
+    walls and clutter. No random number is drawn for it, so a world with ``start_inside = 0`` (the
+    default) is exactly the world the family made before the parameter existed. The original
+    start's cell stays free; the trap's walls may touch the new start (its 8 neighbours are not
+    kept free), and a ParameterError is raised when no trap could be placed.
+
+    The start and goal cells and their 8 neighbours are never obstacles (but see ``start_inside``). Raises
     :class:`ParameterError` for out-of-range values (size in [8, 2048], clutter in [0, 0.5], a trap
     that does not fit the map, ...).
     """
-    p = _validate(size, traps, depth, opening, thickness, walls, clutter, seed)
+    p = _validate(size, traps, depth, opening, thickness, walls, clutter, seed, start_inside)
     rng = np.random.default_rng([p.seed, 0x7A11])
     n = p.size
     band = max(1, n // 8)
@@ -383,6 +398,7 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
     trap_mask = np.zeros((n, n), dtype=bool)
     trap_boxes = np.zeros((n, n), dtype=bool)  # bounding boxes of the placed traps, dilated by 1
     trap_meta: list[dict[str, Any]] = []
+    pockets: list[tuple[Cell, np.ndarray]] = []  # per placed trap: its bottom cell and its pocket mask
     tmpl_walls = _u_template(p.depth, p.opening, p.thickness)
     # The approach to each trap (the area in front of its mouth, as deep as the trap, and a lane as
     # wide as the opening from the start to the mouth) is kept free of long walls, so a wall does
@@ -432,6 +448,7 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
                      max(1, p.opening), cv2.LINE_8)
             approach |= lane.astype(bool)
             trap_meta.append({"box": [r0, c0, hh, ww], "mouth": _DIRS[turn]})
+            pockets.append(_pocket(p, tmpl_walls.shape, turn, r0, c0, n))
             placed = True
             break
         if not placed:
@@ -474,6 +491,15 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
         clutter_mask = (rng.random((n, n)) < p.clutter) & ~occ & ~keep
         occ |= clutter_mask
 
+    start_meta: dict[str, Any] = {}
+    if p.start_inside:
+        if not pockets:
+            raise ParameterError(f"trap: start_inside=1: no U-trap could be placed in {canonical_trap_name(p)}")
+        bottom, pocket = pockets[0]
+        start_meta = {"start_inside": {"outside_start": [int(v) for v in start], "trap": 0}}
+        occ &= ~pocket
+        start = bottom
+
     carved = 0
     probe = World(occ, start, goal, name="probe")
     if not is_reachable(probe):
@@ -489,11 +515,22 @@ def trap_world(size: int = 40, traps: int = 3, depth: int | None = None, opening
     occ, start, goal = _apply_symmetry(occ, start, goal, sym)
     meta = {"generator": "trap", "params": p.as_dict(), "segmentation": dict(SEGMENTATION),
             "layout": {"traps": trap_meta, "walls": wall_meta, "clutter_cells": int(clutter_mask.sum()),
-                       "carved_cells": carved, "symmetry": sym,
+                       "carved_cells": carved, "symmetry": sym, **start_meta,
                        "note": "trap and wall boxes are (row0, col0, rows, cols) before the symmetry is applied"}}
     world = World(occ, start, goal, cell_size=cell_size, altitude=altitude, name=canonical_trap_name(p), seed=p.seed,
                   metadata=meta)
     return _checked(world)
+
+
+def _pocket(p: TrapParams, shape: tuple[int, int], turn: int, r0: int, c0: int, n: int) -> tuple[Cell, np.ndarray]:
+    """The bottom cell (farthest from the mouth, mid-opening) and the pocket mask of a U placed with
+    its rotated template's top-left corner at (r0, c0) after ``turn`` quarter turns."""
+    br, bc = _rot_point(p.depth - 1, p.thickness + p.opening // 2, shape, turn)
+    inner = np.zeros(shape, dtype=bool)
+    inner[:p.depth, p.thickness:p.thickness + p.opening] = True
+    mask = np.zeros((n, n), dtype=bool)
+    _paint(mask, np.rot90(inner, turn), r0, c0)
+    return (r0 + br, c0 + bc), mask
 
 
 def _apply_symmetry(occ: np.ndarray, start: Cell, goal: Cell, sym: int) -> tuple[np.ndarray, Cell, Cell]:
@@ -509,7 +546,8 @@ def _apply_symmetry(occ: np.ndarray, start: Cell, goal: Cell, sym: int) -> tuple
     return np.ascontiguousarray(out), pts[0], pts[1]
 
 
-_TRAP_KEYS = {"size", "traps", "depth", "opening", "thickness", "walls", "clutter", "seed", "cell", "alt"}
+_TRAP_KEYS = {"size", "traps", "depth", "opening", "thickness", "walls", "clutter", "seed", "cell", "alt",
+              "start_inside"}
 
 
 def _trap_family(pos: list[str], kw: dict[str, str]) -> Resolved:
@@ -517,7 +555,7 @@ def _trap_family(pos: list[str], kw: dict[str, str]) -> Resolved:
         raise ParameterError(f"trap: expected only key=value parameters, got {', '.join(pos)}")
     reject_unknown("trap", kw, _TRAP_KEYS)
     args: dict[str, Any] = {}
-    for key in ("size", "traps", "depth", "opening", "thickness", "walls", "seed"):
+    for key in ("size", "traps", "depth", "opening", "thickness", "walls", "seed", "start_inside"):
         if key in kw:
             args[key] = parse_int(key, kw[key])
     if "clutter" in kw:
@@ -544,4 +582,5 @@ register_world("env3", env3, "26x26, env1 plus 30 random small obstacles, seed 3
 register_world("env4", env4, "26x26, env2 plus 30 random small obstacles, seed 4 (paper Fig. 14d)")
 register_family("trap", _trap_family,
                 "parametric trap worlds: trap:size=40,traps=3,depth=D,opening=W,thickness=1,walls=2,clutter=0.0,"
-                "seed=0[,cell=METRES][,alt=METRES]; U-traps open toward the start, goal always reachable")
+                "start_inside=0,seed=0[,cell=METRES][,alt=METRES]; U-traps open toward the start (start_inside=1: "
+                "the start at the bottom of the first one), goal always reachable")
