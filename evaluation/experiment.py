@@ -8,6 +8,8 @@ File format (every key except ``name`` and at least one entry is optional)::
     worlds = ["fig13", "env1"]     # world names as `trapbench worlds` resolves them
     plugins = ["mypkg.planners"]   # modules imported first (they may register worlds/planners)
     chunk = 10                     # classical seeds per work unit (load balancing only)
+    sweep = "depth"                # the worlds are a sweep of this trap: parameter (evaluation.sweep);
+                                   # without the key a sweep is detected when exactly one parameter varies
 
     [budget]                       # default budget of every planner entry
     time_s = 1.0
@@ -62,7 +64,7 @@ from worldgen.errors import FileFormatError, ParameterError, TrapbenchError, Unk
 from worldgen.planning import Budget
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-_TOP_KEYS = {"name", "description", "seed", "worlds", "plugins", "chunk", "budget", "planner", "agent"}
+_TOP_KEYS = {"name", "description", "seed", "worlds", "plugins", "chunk", "budget", "planner", "agent", "sweep"}
 _PLANNER_KEYS = {"name", "label", "params", "seeds", "seed", "budget", "worlds", "optional", "paper"}
 _AGENT_KEYS = {"algo", "label", "paper", "agents", "seeds", "seed", "config", "budget", "worlds", "optional",
                "batch", "settings"}
@@ -152,6 +154,7 @@ class Experiment:
     path: str | None = None        # where it came from (preset name or file path)
     world_hashes: dict[str, str] = field(default_factory=dict)   # filled by validate()
     skipped: list[str] = field(default_factory=list)             # notices for optional entries left out
+    sweep: str | None = None       # the trap: parameter the worlds sweep (the `sweep` key), if declared
 
     @property
     def config_hash(self) -> str:
@@ -267,6 +270,12 @@ def parse_experiment(text: str, source: str = "<experiment>") -> Experiment:
     worlds = _str_list(doc.get("worlds", []), "worlds", bad)
     plugins = _str_list(doc.get("plugins", []), "plugins", bad)
     default_budget = _budget(doc.get("budget", {}), "budget", bad, Budget())
+    sweep = doc.get("sweep")
+    if sweep is not None:
+        from .sweep import SWEEP_KEYS
+
+        if not isinstance(sweep, str) or sweep not in SWEEP_KEYS:
+            raise bad(f"`sweep` must name a trap: parameter ({', '.join(SWEEP_KEYS)}), got {sweep!r}", "sweep")
 
     entries: list[Entry] = []
     for kind, table, keys in (("planner", "planner", _PLANNER_KEYS), ("agent", "agent", _AGENT_KEYS)):
@@ -322,7 +331,7 @@ def parse_experiment(text: str, source: str = "<experiment>") -> Experiment:
     dup = sorted({x for x in labels if labels.count(x) > 1})
     if dup:
         raise bad(f"duplicate label(s) {', '.join(dup)}: give each entry its own `label`", "label")
-    return Experiment(name, description, tuple(worlds), entries, tuple(plugins), chunk, text, source)
+    return Experiment(name, description, tuple(worlds), entries, tuple(plugins), chunk, text, source, sweep=sweep)
 
 
 def _line_of(text: str, key: str | None) -> int | None:
@@ -438,6 +447,13 @@ def validate(exp: Experiment) -> Experiment:
         except TrapbenchError as exc:
             raise type(exc)(f"{exp.path or exp.name}: world {w!r}: {exc}") if not isinstance(exc, FileFormatError) \
                 else exc from None
+    if exp.sweep is not None:
+        from .sweep import detect_sweep
+
+        try:
+            detect_sweep(exp.all_worlds(), exp.sweep)
+        except ParameterError as exc:
+            raise ParameterError(f"{exp.path or exp.name}: {exc}") from None
     return exp
 
 

@@ -3,6 +3,8 @@
 - :func:`rate_bars`: outcome rates per planner and world with Wilson 95 % error bars.
 - :func:`learning_curves`: mean ± one standard deviation over agents, per episode (paper Figs. 10–12).
 - :func:`trajectories`: trajectories drawn over a world's occupancy grid (paper Figs. 7, 13, 14).
+- :func:`sweep_lines`: reached rate against a swept world parameter, one line per row, one panel
+  per combination of the other varying parameters, with the exact optimum's share as markers.
 """
 from __future__ import annotations
 
@@ -125,6 +127,41 @@ def trajectories(world: World, trajs: dict[str, Sequence[np.ndarray]], path: str
     ax.set_ylabel("y (m)")
     ax.set_title(title or world.name)
     ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path)
+
+
+def sweep_lines(levels: Sequence[object], panels: Sequence[str], rates: dict[str, list[list[Interval]]],
+                optimum: dict[str, list[list[float]]], path: str | os.PathLike[str], *, xlabel: str,
+                title: str = "") -> Path:
+    """``rates[label][panel][level]``: reached rates (Wilson intervals as error bars) as lines against
+    the level; ``optimum[label][panel][level]``: the share of a level's worlds where an exact optimum
+    reaches, drawn as black markers (one marker shape per optimum). One subplot per panel."""
+    n = max(1, len(panels))
+    fig, axes = plt.subplots(1, n, figsize=(4.4 * n + 1.0, 3.8), sharey=True, squeeze=False)
+    x = np.arange(len(levels), dtype=float)
+    offsets = (np.arange(len(rates)) - (len(rates) - 1) / 2) * min(0.06, 0.5 / max(1, len(rates)))
+    for j, ax in enumerate(axes[0]):
+        for i, (lab, per_panel) in enumerate(rates.items()):
+            ivs = per_panel[j]
+            v = np.array([100 * iv.value if iv.n else np.nan for iv in ivs])
+            lo = np.array([100 * (iv.value - iv.lo) if iv.n else 0.0 for iv in ivs])
+            hi = np.array([100 * (iv.hi - iv.value) if iv.n else 0.0 for iv in ivs])
+            ax.errorbar(x + offsets[i], v, yerr=[lo, hi], marker="o", ms=3.5, lw=1.3, capsize=2, elinewidth=0.7,
+                        color=_COLOURS[i % len(_COLOURS)], label=lab if j == 0 else None)
+        for k, (lab, per_panel) in enumerate(optimum.items()):
+            ax.plot(x, 100 * np.asarray(per_panel[j], dtype=float), ls="none", marker="xs^vD"[k % 5], ms=8,
+                    mew=1.6, mfc="none", color="black", label=lab if j == 0 else None)
+        ax.set_xticks(x, [str(lv) for lv in levels])
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+        if len(panels) > 1:
+            ax.set_title(panels[j], fontsize="medium")
+    axes[0][0].set_ylabel("reached rate (%)")
+    if title:
+        fig.suptitle(title)
+    fig.legend(fontsize="small", ncol=min(3, max(1, len(rates) + len(optimum))), loc="upper center",
+               bbox_to_anchor=(0.5, 0.0))
     return _save(fig, path)
 
 

@@ -17,7 +17,9 @@ A report holds, for the experiment's runs in the store:
   where the experiment trains the same agent with the traditional and a cumulative reward, the
   training-efficiency gain beside the paper's 30.8 %;
 - figures: trap-rate bars with intervals, learning curves (mean ± std over agents), trajectories
-  over each world;
+  over each world; for worlds that sweep one ``trap:`` parameter (:mod:`evaluation.sweep`), the
+  reached rate against the level with the exact optimum instead of the bars, and the per-world
+  figures for the first world of each level only;
 - the experiment's config and the environment it ran on.
 
 The report selects exactly the runs the experiment's stored config expands to (run keys), so
@@ -25,6 +27,7 @@ runs shared with other experiments are counted once and stale runs of an edited 
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import re
@@ -43,6 +46,7 @@ from .experiment import Entry
 from .planned import Planned, experiment_run_keys, planned_runs
 from .stats import Interval, bootstrap_ci, iqm, wilson
 from .store import Store, environment
+from .sweep import sweep_section
 from .timing import format_seconds, split_time
 
 #: The paper's Table 6: trapped rate (%) of 100 agents per agent type, in Env1–Env4.
@@ -106,10 +110,15 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
     L.append("")
 
     labels = [e.label for e in entries]
-    _outcome_tables(L, labels, worlds, by)
+    sweep = sweep_section(L, exp, entries, worlds, by, fig_dir, out.parent)
+    # a sweep's figure replaces the per-world bars; per-world figures for one world per level
+    fig_worlds = worlds if sweep is None else [sweep.worlds_at(pn, lv)[0] for pn in sweep.panels
+                                               for lv in sweep.levels if sweep.worlds_at(pn, lv)]
+    _outcome_tables(L, labels, worlds, by, wide=sweep is None)
     _short_reasons(L, entries, worlds, by)
     _paper_table6(L, entries, by)
-    _rate_figure(L, labels, worlds, by, fig_dir, out.parent)
+    if sweep is None:
+        _rate_figure(L, labels, worlds, by, fig_dir, out.parent)
     _metric_tables(L, labels, worlds, by)
     agents = [e for e in entries if e.kind == "agent"]
     if agents:
@@ -118,8 +127,8 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
         from .diagnosis import evidence_section
 
         evidence_section(L, store, agents, worlds, by)
-        _curve_figures(L, store, agents, worlds, by, fig_dir, out.parent)
-    _trajectory_figures(L, store, labels, worlds, by, fig_dir, out.parent)
+        _curve_figures(L, store, agents, fig_worlds, by, fig_dir, out.parent)
+    _trajectory_figures(L, store, labels, fig_worlds, by, fig_dir, out.parent)
     _errors(L, rows)
     _config_env(L, exp, rows)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -143,8 +152,10 @@ def _pct(iv: Interval) -> str:
     return iv.fmt(100, 0, "%") if iv.n else "—"
 
 
-def _outcome_tables(L: list[str], labels: list[str], worlds: list[str], by: Any) -> None:
-    for oc in ("reached", "trapped"):
+def _outcome_tables(L: list[str], labels: list[str], worlds: list[str], by: Any, wide: bool = True) -> None:
+    """Reached and trapped rate tables (a column per world; left out when not ``wide``: a sweep's
+    many worlds are in its own table) and every outcome count per row and world."""
+    for oc in ("reached", "trapped") if wide else ():
         L.append(f"## {oc.capitalize()} rate")
         L.append("")
         L.append("| planner / agent | " + " | ".join(worlds) + " |")
@@ -572,4 +583,9 @@ def _config_env(L: list[str], exp: Any, rows: dict[str, dict[str, Any]]) -> None
 
 
 def _slug(s: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s)[:60]
+    """A file-name-safe form of a world name, at most 60 characters; a longer one is cut and given a
+    hash of the full name, so worlds that differ only after the cut get their own files."""
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s)
+    if len(safe) <= 60:
+        return safe
+    return safe[:51] + "_" + hashlib.sha256(s.encode()).hexdigest()[:8]
