@@ -256,20 +256,33 @@ class GridReward:
         ent = None if entry is None else np.asarray(entry, dtype=np.int64)
         pent = ent if prev_entry is None else np.asarray(prev_entry, dtype=np.int64)
         if cfg.reading == "literal":
-            r = np.where(crashed, cfg.r_crash, np.where(reached, cfg.r_reach, self._value(nxt, ent)))
+            r = literal_step_reward(cfg, self._value(nxt, ent), crashed, reached)
         else:
-            g = cfg.gamma if cfg.reading == "potential" else 1.0
-            phi_prev = self._potential(prev, pent)
-            phi_next = self._potential(nxt, ent)
-            crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (g - 1.0) * phi_prev
-            reach_r = cfg.r_reach + g * self.phi_goal - phi_prev
-            r = np.where(crashed, crash_r, np.where(reached, reach_r, g * phi_next - phi_prev))
+            r = shaped_step_reward(cfg, self._potential(prev, pent), self._potential(nxt, ent), crashed, reached,
+                                   crash_ends, self.phi_goal)
         return np.asarray(r, dtype=np.float64)
 
     def _potential(self, flat: np.ndarray, entry: np.ndarray | None) -> np.ndarray:
         if self.entry is None or entry is None:
             return self._phi_flat[flat]
         return np.where(self._terminal_flat[flat], 0.0, self._value(flat, entry))
+
+
+def literal_step_reward(cfg: RewardConfig, value_next: np.ndarray, crashed: np.ndarray,
+                        reached: np.ndarray) -> np.ndarray:
+    """The literal reading's step reward (module docstring): ``R(s')``, ``R_crash``, ``R_reach``."""
+    return np.where(crashed, cfg.r_crash, np.where(reached, cfg.r_reach, value_next))
+
+
+def shaped_step_reward(cfg: RewardConfig, phi_prev: np.ndarray, phi_next: np.ndarray, crashed: np.ndarray,
+                       reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
+    """The potential / increment readings' step reward (module docstring): ``g Φ(s') − Φ(s)`` with
+    g = γ (potential) or 1 (increment); reaching ``R_reach + g Φ(goal) − Φ(s)``; a crash that ends
+    the episode ``R_crash − Φ(s)``, a refused one ``R_crash + (g − 1) Φ(s)``. Shared by the grid and
+    the continuous world (:mod:`learned.uav_reward`)."""
+    g = cfg.gamma if cfg.reading == "potential" else 1.0
+    crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (g - 1.0) * phi_prev
+    return np.where(crashed, crash_r, np.where(reached, cfg.r_reach + g * phi_goal - phi_prev, g * phi_next - phi_prev))
 
 
 def build_grid_reward(world: World, cfg: RewardConfig = RewardConfig()) -> GridReward:

@@ -40,7 +40,7 @@ from numba import njit
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .rewards import ContinuousReward, RewardConfig, _apply_rs
+from .rewards import ContinuousReward, RewardConfig, _apply_rs, literal_step_reward, shaped_step_reward
 
 @njit(cache=True, inline="always")
 def _sat_at(P, Y, X) -> float:
@@ -75,29 +75,17 @@ Reading = Callable[[RewardConfig, np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 def _literal(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
              reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
-    return np.where(crashed, cfg.r_crash, np.where(reached, cfg.r_reach, value_next))
+    return literal_step_reward(cfg, value_next, crashed, reached)
 
 
-def _shaped(g: float, cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
+def _shaped(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
             reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
-    """``g Φ(s') − Φ(s)`` with the goal's and a crash's potentials (``g`` = γ: potential, 1: increment)."""
-    crash_r = cfg.r_crash - phi_prev if crash_ends else cfg.r_crash + (g - 1.0) * phi_prev
-    return np.where(crashed, crash_r, np.where(reached, cfg.r_reach + g * phi_goal - phi_prev,
-                                               g * value_next - phi_prev))
-
-
-def _potential(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
-               reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
-    return _shaped(cfg.gamma, cfg, phi_prev, value_next, crashed, reached, crash_ends, phi_goal)
-
-
-def _increment(cfg: RewardConfig, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
-               reached: np.ndarray, crash_ends: bool, phi_goal: float) -> np.ndarray:
-    return _shaped(1.0, cfg, phi_prev, value_next, crashed, reached, crash_ends, phi_goal)
+    """The potential and increment readings: the grid's formula (``shaped_step_reward``)."""
+    return shaped_step_reward(cfg, phi_prev, value_next, crashed, reached, crash_ends, phi_goal)
 
 
 #: Step-reward formula of each ``RewardConfig.reading`` the continuous world implements.
-READINGS: dict[str, Reading] = {"literal": _literal, "potential": _potential, "increment": _increment}
+READINGS: dict[str, Reading] = {"literal": _literal, "potential": _shaped, "increment": _shaped}
 
 
 class UAVReward:
