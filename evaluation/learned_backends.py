@@ -63,8 +63,11 @@ class GridAgentBackend:
         """Agent keys as written in TOML -> the config class's arguments (default: unchanged)."""
         return kw
 
-    def _make_agent(self, kw: dict[str, Any]) -> Any:
-        """The agent config of the (converted) agent keys."""
+    #: Config keys the backend itself reads (neither agent nor reward keys), handed to :meth:`_make_agent`.
+    backend_keys: frozenset[str] = frozenset()
+
+    def _make_agent(self, kw: dict[str, Any], own: dict[str, Any]) -> Any:
+        """The agent config of the (converted) agent keys and the backend's own keys ``own``."""
         return self._agent_cls(algo=self.algo, **kw)
 
     def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
@@ -88,6 +91,7 @@ class GridAgentBackend:
             if "model" in cfg:
                 raise ParameterError("give the reward model as `reward` or `model`, not both")
             cfg["model"] = cfg.pop("reward")
+        own = {k: cfg.pop(k) for k in self.backend_keys if k in cfg}
         unknown = set(cfg) - self._agent_keys - self._reward_keys
         if unknown:
             raise ParameterError(f"{self.algo}: unknown config key(s) {', '.join(sorted(unknown))}; agent keys: "
@@ -98,7 +102,7 @@ class GridAgentBackend:
         if "gamma" in cfg:
             agent["gamma"] = rew["gamma"] = cfg["gamma"]
         try:
-            return self._make_agent(self._agent_kwargs(agent)), self._reward_cls(**rew)
+            return self._make_agent(self._agent_kwargs(agent), own), self._reward_cls(**rew)
         except TypeError as exc:
             raise ParameterError(f"{self.algo}: {exc}") from None
 
@@ -236,10 +240,12 @@ class DDPGBackend(GridAgentBackend):
 
         return TRAINER_REVISION
 
-    def split(self, config: dict[str, Any]) -> tuple[Any, Any]:
-        cfg = dict(config)
-        self._preset = str(cfg.pop("preset", "cpu"))
-        return super().split(cfg)
+    backend_keys = frozenset({"preset"})
+
+    @staticmethod
+    def _preset_name(config: dict[str, Any]) -> str:
+        """The named preset an entry's config table trains over (default ``cpu``)."""
+        return str(config.get("preset", "cpu"))
 
     def _agent_kwargs(self, kw: dict[str, Any]) -> dict[str, Any]:
         for name in ("actor_hidden", "critic_pre", "critic_hidden"):
@@ -247,14 +253,14 @@ class DDPGBackend(GridAgentBackend):
                 kw[name] = tuple(int(x) for x in str(kw[name]).split("x") if x)
         return kw
 
-    def _make_agent(self, kw: dict[str, Any]) -> Any:
+    def _make_agent(self, kw: dict[str, Any], own: dict[str, Any]) -> Any:
         from learned.ddpg import preset
 
-        return preset(self._preset, **kw)
+        return preset(self._preset_name(own), **kw)
 
     def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
         out = super().resolved(config)
-        out["preset"] = self._preset
+        out["preset"] = self._preset_name(config)
         return out
 
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
@@ -270,7 +276,7 @@ class DDPGBackend(GridAgentBackend):
         for k, s in enumerate(seeds):
             planner = ContinuousAgentPlanner(agent_policy(res.params, res.extra["shape"], k, v_max), self.algo, ucfg)
             pr = planner.plan(world, budget)
-            pr.params = {**config, **pr.params, "preset": self._preset}
+            pr.params = {**config, **pr.params, "preset": self._preset_name(config)}
             conv = int(res.episodes_to_converge[k])
             curve = {"return": res.returns[k], "success": res.success[k], "steps": res.steps[k], "epsilon": res.epsilon[k]}
             out.append(AgentRun(
