@@ -75,6 +75,21 @@ def concurrency(spans: list[tuple[float, float]]) -> tuple[int, float]:
     return peak, busy / (max(b for _, b in spans) - min(a for a, _ in spans))
 
 
+def best_split(durations: list[float], workers: int = 2) -> float:
+    """The shortest makespan of these cell durations on ``workers`` workers (exhaustive over the
+    assignments: cells are few), i.e. the wall time of a perfect scheduler with no overhead."""
+    best = float("inf")
+    n = len(durations)
+    for code in range(workers ** max(0, n - 1)):   # the first cell on worker 0 (symmetry)
+        loads = [0.0] * workers
+        loads[0] = durations[0] if n else 0.0
+        for d in durations[1:]:
+            code, w = divmod(code, workers)
+            loads[w] += d
+        best = min(best, max(loads))
+    return best
+
+
 def same_results(a: list[dict], b: list[dict]) -> bool:
     keep = ("run_key", "status", "outcome", "length_m", "episodes_to_converge")
     pick = lambda rows: sorted((tuple(r[k] for k in keep), np.asarray(r["trajectory"]).tobytes()) for r in rows)  # noqa: E731
@@ -102,6 +117,11 @@ def main() -> None:
     speedup = results[1][0] / results[2][0]
     print(f"speedup 2 vs 1 workers: {speedup:.2f}x (target >= 1.7x); "
           f"identical results: {same_results(results[1][1], results[2][1])}")
+    one = [b - a for a, b in cell_spans(results[1][1])]
+    ideal = sum(one) / best_split(one)
+    print(f"cell times on 1 worker: {', '.join(f'{d:.1f}' for d in sorted(one))} s; a perfect 2-worker "
+          f"schedule of them, without start-up or overhead, is {ideal:.2f}x faster, so the executor reaches "
+          f"{speedup / ideal:.0%} of what these cells allow")
 
     walls = {}
     for executor in ("local", "dask"):   # local with jobs=1 is the in-process executor
@@ -112,7 +132,8 @@ def main() -> None:
     spans = cell_spans(walls["dask", n + 1][1], by="run_key")
     gaps = sorted(b[0] - a[1] for a, b in zip(spans, spans[1:]))
     print(f"{n} trivial A* cells: {per['local'] * 1e3:.1f} ms/cell in process, {per['dask'] * 1e3:.1f} ms/cell on "
-          f"one Dask worker -> overhead {(per['dask'] - per['local']) * 1e3:.1f} ms/cell (target <= 1000 ms); "
+          f"one Dask worker -> overhead {(per['dask'] - per['local']) * 1e3:.1f} ms/cell (target <= 1000 ms; a negative "
+          f"figure is below this measurement's noise); "
           f"idle gap between cells on the worker: median {gaps[len(gaps) // 2] * 1e3:.1f} ms, "
           f"max {gaps[-1] * 1e3:.1f} ms; Dask start-up and shutdown: "
           f"{walls['dask', 1][0] - walls['local', 1][0]:.1f} s")
