@@ -11,6 +11,15 @@ Markov multipliers re-derived, and the multiplier of each of its cells refolded 
 the (one, two or four) regions holding it. The result equals :func:`worldgen.segmentation.segment`
 of the observed map (table and multiplier; tested). All agents are updated in one numba call.
 
+A reset puts an agent's map back to the initial one by copying back only what its episode changed:
+every region an update recomputed is recorded once per agent (``_touched`` / ``_list`` /
+``_count``), and the region's table row, tile multipliers and the occupancy and multiplier of its
+cells are copied from the initial map. That is exact: a cell is marked only together with every
+region holding it, and the multiplier of a cell is written only when a region holding it is
+recomputed. It costs a few regions per episode instead of the whole map (104 kB per agent on the
+London block). The maps must therefore be changed only through :meth:`ObservedMaps.observe` and
+:meth:`ObservedMaps.reset` (reading them is free).
+
 The geometry that does not depend on obstacles (region origins and shapes, border layouts, the
 border part toward the goal of each tile cell) is taken once from the segmentation of the empty
 map (``Segmentation`` internals ``_r0, _c0, _h, _w, _class, _bmaps, _exit_parts``).
@@ -20,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from worldgen.errors import ParameterError
 from worldgen.segmentation import SegmentationParams, segment
 from worldgen.world import Cell
 
@@ -110,13 +120,18 @@ def _refresh(occ, mult, table, tile_m, todo, nt, r0s, c0s, hs, ws, cls, bmaps, e
 
 
 @njit(cache=True)
-def _observe(occ, mult, table, tile_m, truth, hits, r0s, c0s, hs, ws, cls, bmaps, exit_k, goal_u, goal_v,
-             s, Rr, Rc, nb, dirty, lab, stack, touch):
-    """Mark the hit cells of every agent and update the regions they changed; returns #regions redone."""
+def _observe(occ, mult, table, tile_m, truth, hits, active, r0s, c0s, hs, ws, cls, bmaps, exit_k, goal_u, goal_v,
+             s, Rr, Rc, nb, dirty, lab, stack, touch, todo, touched, lst, count):
+    """Mark the hit cells of every agent and update the regions they changed; returns #regions redone.
+
+    Only agents with ``active[m]`` are looked at. Every recomputed region not yet recorded for the
+    agent since its reset is appended to ``lst[m]``.
+    """
     M = occ.shape[0]
-    todo = np.empty(Rr * Rc, dtype=np.int64)
     redone = 0
     for m in range(M):
+        if not active[m]:
+            continue
         nt = 0
         for q in range(hits.shape[1]):
             r, c = hits[m, q, 0], hits[m, q, 1]
@@ -135,9 +150,30 @@ def _observe(occ, mult, table, tile_m, truth, hits, r0s, c0s, hs, ws, cls, bmaps
         _refresh(occ[m], mult[m], table[m], tile_m[m], todo, nt, r0s, c0s, hs, ws, cls, bmaps, exit_k,
                  goal_u, goal_v, s, Rr, Rc, nb, lab, stack, touch)
         for t in range(nt):
-            dirty[todo[t]] = False
+            i = todo[t]
+            dirty[i] = False
+            if not touched[m, i]:
+                touched[m, i] = True
+                lst[m, count[m]] = i
+                count[m] += 1
         redone += nt
     return redone
+
+
+@njit(cache=True)
+def _restore(which, occ, mult, table, tile_m, occ0, mult0, table0, tile_m0, r0s, c0s, hs, ws, touched, lst, count):
+    """Copy the initial map back into the regions each agent in ``which`` changed since its reset."""
+    for m in which:
+        for t in range(count[m]):
+            i = lst[m, t]
+            touched[m, i] = False
+            table[m, i] = table0[i]
+            tile_m[m, i] = tile_m0[i]
+            for r in range(r0s[i], r0s[i] + hs[i]):
+                for c in range(c0s[i], c0s[i] + ws[i]):
+                    occ[m, r, c] = occ0[r, c]
+                    mult[m, r, c] = mult0[r, c]
+        count[m] = 0
 
 
 class ObservedMaps:
@@ -167,6 +203,7 @@ class ObservedMaps:
         self._goal_u[goal_tiles] = self.goal[0] - self._r0[goal_tiles]
         self._goal_v[goal_tiles] = self.goal[1] - self._c0[goal_tiles]
         self._dirty = np.zeros(K, dtype=np.bool_)
+        self._todo = np.empty(K, dtype=np.int64)
         self._lab = np.zeros((N, N), dtype=np.int64)
         self._stack = np.zeros(N * N, dtype=np.int64)
         self._touch = np.zeros((N * N + 1, self._nb), dtype=np.bool_)
@@ -186,16 +223,23 @@ class ObservedMaps:
         self.multiplier = np.repeat(self._mult0[None], self.agents, axis=0)
         self.table = np.repeat(self._table0[None], self.agents, axis=0)
         self.tile_m = np.repeat(self._tile_m0[None], self.agents, axis=0)
+        K = len(self._r0)
+        self._touched = np.zeros((self.agents, K), dtype=np.bool_)
+        self._list = np.zeros((self.agents, K), dtype=np.int64)
+        self._count = np.zeros(self.agents, dtype=np.int64)
+        self._all = np.ones(self.agents, dtype=np.bool_)
 
     def set_initial(self, hits: np.ndarray) -> None:
-        """Make every episode start from the unknown map plus the ray hits ``(R, 2)`` seen at the start."""
+        """Make every episode start from the unknown map plus the ray hits ``(R, 2)`` seen at the start
+        (every agent's map is set to it)."""
         occ = self._occ0.copy()[None]
         mult, table, tile_m = self._mult0.copy()[None], self._table0.copy()[None], self._tile_m0.copy()[None]
         h = np.ascontiguousarray(np.asarray(hits, dtype=np.int64).reshape(1, -1, 2))
-        _observe(occ, mult, table, tile_m, self.truth, h, *self._geometry(), self._dirty, self._lab, self._stack,
-                 self._touch)
+        K = len(self._r0)
+        _observe(occ, mult, table, tile_m, self.truth, h, np.ones(1, dtype=np.bool_), *self._geometry(), *self._scratch(),
+                 np.zeros((1, K), dtype=np.bool_), np.zeros((1, K), dtype=np.int64), np.zeros(1, dtype=np.int64))
         self._occ0, self._mult0, self._table0, self._tile_m0 = occ[0], mult[0], table[0], tile_m[0]
-        self.reset(np.ones(self.agents, dtype=bool))
+        self.resize(self.agents)
 
     @property
     def initial_multiplier(self) -> np.ndarray:
@@ -204,23 +248,30 @@ class ObservedMaps:
 
     def reset(self, which: np.ndarray) -> None:
         """Put the maps of the agents where ``which`` is True back to the initial map (unknown =
-        free, plus what :meth:`set_initial` gave)."""
+        free, plus what :meth:`set_initial` gave), copying back only the regions they changed."""
         idx = np.flatnonzero(np.asarray(which, dtype=bool))
         if len(idx):
-            self.occ[idx] = self._occ0
-            self.multiplier[idx] = self._mult0
-            self.table[idx] = self._table0
-            self.tile_m[idx] = self._tile_m0
+            _restore(idx, self.occ, self.multiplier, self.table, self.tile_m, self._occ0, self._mult0, self._table0,
+                     self._tile_m0, self._r0, self._c0, self._h, self._w, self._touched, self._list, self._count)
 
-    def observe(self, hits: np.ndarray) -> int:
-        """Mark the ray hits ``(M, R, 2)`` (row, col; -1 = none) and update; returns #regions recomputed."""
-        h = np.ascontiguousarray(np.asarray(hits, dtype=np.int64).reshape(self.agents, -1, 2))
-        return int(_observe(self.occ, self.multiplier, self.table, self.tile_m, self.truth, h, *self._geometry(),
-                            self._dirty, self._lab, self._stack, self._touch))
+    def observe(self, hits: np.ndarray, which: np.ndarray | None = None) -> int:
+        """Mark the ray hits ``(M, R, 2)`` (row, col; -1 = none) of the agents in ``which`` (default
+        all; the rows of the others are not read) and update; returns #regions recomputed."""
+        h = hits
+        if not (isinstance(h, np.ndarray) and h.dtype == np.int64 and h.ndim == 3 and h.flags.c_contiguous):
+            h = np.ascontiguousarray(np.asarray(hits, dtype=np.int64).reshape(self.agents, -1, 2))
+        active = self._all if which is None else np.asarray(which, dtype=np.bool_)
+        if active.shape != (self.agents,):
+            raise ParameterError(f"which must be a ({self.agents},) mask, got shape {active.shape}")
+        return int(_observe(self.occ, self.multiplier, self.table, self.tile_m, self.truth, h, active,
+                            *self._geometry(), *self._scratch(), self._touched, self._list, self._count))
 
     def _geometry(self) -> tuple:
         return (self._r0, self._c0, self._h, self._w, self._cls, self._bmaps, self._exit_k, self._goal_u,
                 self._goal_v, self._s, self._Rr, self._Rc, self._nb)
+
+    def _scratch(self) -> tuple:
+        return self._dirty, self._lab, self._stack, self._touch, self._todo
 
     def at(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Each agent's multiplier at its cell (rows[m], cols[m])."""

@@ -158,18 +158,23 @@ def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
 
 
 @njit(cache=True)
-def _cast_batch(mode, occ, start, index, edges, xs, ys, cos_, sin_, cap, dist, hit_r, hit_c):
-    """All rays of all positions (cell units); fills ``dist``/``hit_r``/``hit_c`` (M, R)."""
+def _cast_batch(mode, occ, start, index, edges, pos, which, s, cos_, sin_, cap, dist, hits):
+    """All rays of the positions ``pos`` (M, 2) metres where ``which``; fills ``dist`` (M, R) metres
+    and ``hits`` (M, R, 2) (row, col), leaving the rows of the other positions untouched."""
     H, W = occ.shape
-    for m in range(xs.shape[0]):
+    for m in range(pos.shape[0]):
+        if not which[m]:
+            continue
+        x = pos[m, 0] / s
+        y = pos[m, 1] / s
         for k in range(cos_.shape[0]):
             if mode == 0:
-                d, r, c = _cast_cells(occ, xs[m], ys[m], cos_[k], sin_[k], cap)
+                d, r, c = _cast_cells(occ, x, y, cos_[k], sin_[k], cap)
             else:
-                d, r, c = _cast_edges(start, index, edges, H, W, xs[m], ys[m], cos_[k], sin_[k], cap)
-            dist[m, k] = d
-            hit_r[m, k] = r
-            hit_c[m, k] = c
+                d, r, c = _cast_edges(start, index, edges, H, W, x, y, cos_[k], sin_[k], cap)
+            dist[m, k] = d * s
+            hits[m, k, 0] = r
+            hits[m, k, 1] = c
 
 
 @njit(cache=True, inline="always")
@@ -299,17 +304,19 @@ class RayCaster:
         ``xy`` (M, 2) metres. ``inside_check`` zeroes the readings of positions inside an obstacle
         (exact test; only polygon worlds need it, cell worlds read 0 there anyway).
         """
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        s = self.cw.cell_size
+        p = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
         M = len(p)
         dist = np.empty((M, self.rays))
-        hr = np.empty((M, self.rays), dtype=np.int64)
-        hc = np.empty((M, self.rays), dtype=np.int64)
-        _cast_batch(self._mode, self._occ, self._start, self._index, self._edges,
-                    np.ascontiguousarray(p[:, 0] / s), np.ascontiguousarray(p[:, 1] / s),
-                    self._cos, self._sin, self.sensor_range / s, dist, hr, hc)
-        dist *= s
+        hits = np.empty((M, self.rays, 2), dtype=np.int64)
+        self.cast_into(p, np.ones(M, dtype=np.bool_), dist, hits)
         if inside_check and self._mode == 1 and self.cw.polygons:
             inside = self.cw.clearance_exact(p) <= 0.0
             dist[inside] = 0.0
-        return dist, np.stack([hr, hc], axis=-1)
+        return dist, hits
+
+    def cast_into(self, xy: np.ndarray, which: np.ndarray, dist: np.ndarray, hits: np.ndarray) -> None:
+        """:meth:`cast` in place for the positions where ``which`` (M,) is True: their rows of
+        ``dist`` (M, R) float64 and ``hits`` (M, R, 2) int64 are overwritten, the others kept
+        (the batched step's buffers: no allocation per step). ``xy`` (M, 2) float64 metres."""
+        _cast_batch(self._mode, self._occ, self._start, self._index, self._edges, xy, which, self.cw.cell_size,
+                    self._cos, self._sin, self.sensor_range / self.cw.cell_size, dist, hits)

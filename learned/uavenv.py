@@ -198,20 +198,15 @@ class UAVCore:
         self.t = np.zeros(self.agents, dtype=np.int64)
         self.phi = np.zeros(self.agents)
         self.readings = np.zeros((self.agents, config.rays))
+        self._hits = np.full((self.agents, config.rays, 2), -1, dtype=np.int64)
         self.reset(np.ones(self.agents, dtype=bool))
 
     # ------------------------------------------------------------------ observation
     def _sense(self, which: np.ndarray) -> None:
         """Cast the rays of the agents in ``which`` and (observed map) mark what they hit."""
-        idx = np.flatnonzero(which)
-        if not len(idx):
-            return
-        d, hits = self.rays.cast(self.pos[idx])
-        self.readings[idx] = d
+        self.rays.cast_into(self.pos, which, self.readings, self._hits)
         if self.observed is not None:
-            full = np.full((self.agents, self.config.rays, 2), -1, dtype=np.int64)
-            full[idx] = hits
-            self.observed.observe(full)
+            self.observed.observe(self._hits, which)
 
     def observations(self) -> np.ndarray:
         """(agents, 40) float32 observation of every agent (module docstring)."""
