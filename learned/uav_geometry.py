@@ -43,14 +43,14 @@ def ray_angles(rays: int) -> np.ndarray:
     return 2.0 * np.pi * np.arange(int(rays)) / int(rays)
 
 
+OUTSIDE = 2  # value of the one-cell frame of the padded cell codes (0 free, 1 obstacle)
+
+
 @njit(cache=True, inline="always")
-def _crossing(o: float, inv: float, i: int) -> float:
-    """Ray parameter where coordinate ``o + t d`` leaves cell index ``i`` (``inv = 1/d``; inf if d = 0)."""
-    if inv > 0.0:
-        return (i + 1 - o) * inv
-    if inv < 0.0:
-        return (i - o) * inv
-    return math.inf
+def _crossing(o: float, inv: float, i: int, b: int) -> float:
+    """Ray parameter where coordinate ``o + t d`` leaves cell index ``i`` (``inv = 1/d``, ``b`` = 1
+    when d > 0: the cell's far side is ``i + 1``; 0 when d < 0: its near side ``i``)."""
+    return (i + b - o) * inv
 
 
 @njit(cache=True, inline="always")
@@ -59,38 +59,38 @@ def _inverse(d: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _walk_start(ox, oy, dx, dy, i, j):
-    """Steps, inverse direction and first crossing parameters of a ray starting in cell (i, j)."""
-    ix = _inverse(dx)
-    iy = _inverse(dy)
-    return (1 if dx > 0 else -1), (1 if dy > 0 else -1), ix, iy, _crossing(ox, ix, j), _crossing(oy, iy, i)
+def _first_crossing(o: float, inv: float, i: int, b: int) -> float:
+    """:func:`_crossing` of the start cell; inf when the ray does not move along this axis."""
+    return _crossing(o, inv, i, b) if inv != 0.0 else math.inf
 
 
 @njit(cache=True)
-def _cast_cells(occ, ox, oy, dx, dy, cap):
-    """Amanatides–Woo on ``occ`` (cell units): (distance, hit row, hit col); -1s for edge/no hit."""
-    H, W = occ.shape
+def _cast_cells(code, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
+    """Amanatides–Woo on the padded cell codes (cell units): (distance, hit row, hit col); -1s for
+    edge/no hit. ``ix, iy`` inverse direction, ``sx, sy`` cell steps, ``bx, by`` side offsets."""
     j = int(math.floor(ox))
     i = int(math.floor(oy))
-    if i < 0 or i >= H or j < 0 or j >= W:
+    if i < 0 or i >= code.shape[0] - 2 or j < 0 or j >= code.shape[1] - 2:
         return 0.0, -1, -1
-    if occ[i, j]:
+    if code[i + 1, j + 1] != 0:
         return 0.0, i, j
-    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
+    tx = _first_crossing(ox, ix, j, bx)
+    ty = _first_crossing(oy, iy, i, by)
     while True:
         if tx <= ty:
             t = tx
             j += sx
-            tx = _crossing(ox, ix, j)
+            tx = _crossing(ox, ix, j, bx)
         else:
             t = ty
             i += sy
-            ty = _crossing(oy, iy, i)
+            ty = _crossing(oy, iy, i, by)
         if t >= cap:
             return cap, -1, -1
-        if i < 0 or i >= H or j < 0 or j >= W:
-            return t, -1, -1
-        if occ[i, j]:
+        c = code[i + 1, j + 1]
+        if c != 0:
+            if c == OUTSIDE:
+                return t, -1, -1
             return t, i, j
 
 
@@ -123,19 +123,22 @@ def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by) -> float:
 
 
 @njit(cache=True)
-def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
-    """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col)."""
+def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
+    """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col); ``code`` the
+    padded frame (only its :data:`OUTSIDE` border is read), other arguments as :func:`_cast_cells`."""
+    H = code.shape[0] - 2
+    W = code.shape[1] - 2
     j = int(math.floor(ox))
     i = int(math.floor(oy))
     if i < 0 or i >= H or j < 0 or j >= W:
         return 0.0, -1, -1
-    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
+    tx = _first_crossing(ox, ix, j, bx)
+    ty = _first_crossing(oy, iy, i, by)
     best = math.inf
     while True:
         c = i * W + j
         for q in range(start[c], start[c + 1]):
-            e = index[q]
-            t = _ray_segment(ox, oy, dx, dy, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3])
+            t = _ray_segment(ox, oy, dx, dy, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3])
             if t < best:
                 best = t
         t_exit = min(tx, ty)
@@ -149,29 +152,43 @@ def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
             return cap, -1, -1
         if tx <= ty:
             j += sx
-            tx = _crossing(ox, ix, j)
+            tx = _crossing(ox, ix, j, bx)
         else:
             i += sy
-            ty = _crossing(oy, iy, i)
-        if i < 0 or i >= H or j < 0 or j >= W:
+            ty = _crossing(oy, iy, i, by)
+        if code[i + 1, j + 1] == OUTSIDE:
             return t_exit, -1, -1
 
 
 @njit(cache=True)
-def _cast_batch(mode, occ, start, index, edges, pos, which, s, cos_, sin_, cap, dist, hits):
+def _cast_batch(mode, code, start, bedges, pos, which, s, cos_, sin_, cap, dist, hits):
     """All rays of the positions ``pos`` (M, 2) metres where ``which``; fills ``dist`` (M, R) metres
-    and ``hits`` (M, R, 2) (row, col), leaving the rows of the other positions untouched."""
-    H, W = occ.shape
-    for m in range(pos.shape[0]):
-        if not which[m]:
-            continue
-        x = pos[m, 0] / s
-        y = pos[m, 1] / s
-        for k in range(cos_.shape[0]):
+    and ``hits`` (M, R, 2) (row, col), leaving the rows of the other positions untouched.
+
+    Ray-outer: each ray's direction constants are derived once per call, not once per position.
+    """
+    M = pos.shape[0]
+    xs = np.empty(M)
+    ys = np.empty(M)
+    for m in range(M):
+        xs[m] = pos[m, 0] / s
+        ys[m] = pos[m, 1] / s
+    for k in range(cos_.shape[0]):
+        dx = cos_[k]
+        dy = sin_[k]
+        ix = _inverse(dx)
+        iy = _inverse(dy)
+        sx = 1 if dx > 0 else -1
+        sy = 1 if dy > 0 else -1
+        bx = 1 if ix > 0.0 else 0
+        by = 1 if iy > 0.0 else 0
+        for m in range(M):
+            if not which[m]:
+                continue
             if mode == 0:
-                d, r, c = _cast_cells(occ, x, y, cos_[k], sin_[k], cap)
+                d, r, c = _cast_cells(code, xs[m], ys[m], dx, dy, ix, iy, sx, sy, bx, by, cap)
             else:
-                d, r, c = _cast_edges(start, index, edges, H, W, x, y, cos_[k], sin_[k], cap)
+                d, r, c = _cast_edges(code, start, bedges, xs[m], ys[m], dx, dy, ix, iy, sx, sy, bx, by, cap)
             dist[m, k] = d * s
             hits[m, k, 0] = r
             hits[m, k, 1] = c
@@ -207,7 +224,7 @@ def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
 
 
 @njit(cache=True)
-def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
+def segment_clear_edges(start, bedges, H, W, ax, ay, bx, by, r) -> bool:
     """Exact test (cell units) that the disc of radius ``r > 0`` moving along a-b stays at least
     ``r`` from every bucketed polygon edge and inside the map frame.
 
@@ -226,14 +243,15 @@ def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
         for j in range(c0, c1 + 1):
             c = i * W + j
             for q in range(start[c], start[c + 1]):
-                e = index[q]
-                if _segment_segment_d2(ax, ay, bx, by, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]) < r2:
+                if _segment_segment_d2(ax, ay, bx, by, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3]) < r2:
                     return False
     return True
 
 
-def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Polygon edges in cell units (E, 4) and their cell buckets as CSR (start (H·W+1,), index).
+def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray]:
+    """Polygon edges in cell units bucketed by cell as CSR: ``start`` (H·W+1,) and ``bedges``
+    (nnz, 4), the edges of cell ``c`` being ``bedges[start[c]:start[c + 1]]`` (an edge is copied
+    into every bucket it meets, so a ray reads its buckets' edges contiguously).
 
     Candidates are the cells of each edge's bounding box; shapely keeps those the edge meets
     (about half of them on the London block, whose edges run at every angle).
@@ -267,7 +285,7 @@ def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarr
     order = np.argsort(flat, kind="stable")
     start = np.zeros(H * W + 1, dtype=np.int64)
     np.add.at(start, flat + 1, 1)
-    return edges, np.cumsum(start), np.ascontiguousarray(own[order])
+    return np.cumsum(start), np.ascontiguousarray(edges[own[order]])
 
 
 class RayCaster:
@@ -286,16 +304,17 @@ class RayCaster:
         self._sin = np.ascontiguousarray(np.sin(self.angles))
         H, W = cw.world.shape
         self.shape = (H, W)
+        # cell codes with a one-cell frame (0 free, 1 obstacle, OUTSIDE), so a step is one look-up
+        self._code = np.full((H + 2, W + 2), OUTSIDE, dtype=np.int8)
         if cw.from_cells:
             self._mode = 0
-            self._occ = np.ascontiguousarray(cw.world.occ)
-            self._edges = np.zeros((0, 4))
+            self._code[1:-1, 1:-1] = cw.world.occ
             self._start = np.zeros(H * W + 1, dtype=np.int64)
-            self._index = np.zeros(0, dtype=np.int64)
+            self._bedges = np.zeros((0, 4))
         else:
             self._mode = 1
-            self._occ = np.zeros((H, W), dtype=bool)
-            self._edges, self._start, self._index = _edge_buckets(cw)
+            self._code[1:-1, 1:-1] = 0
+            self._start, self._bedges = _edge_buckets(cw)
         self.cast(np.array([[cw.width / 2, cw.height / 2]]))  # compile / load the kernel now
 
     def cast(self, xy: np.ndarray, inside_check: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -318,5 +337,5 @@ class RayCaster:
         """:meth:`cast` in place for the positions where ``which`` (M,) is True: their rows of
         ``dist`` (M, R) float64 and ``hits`` (M, R, 2) int64 are overwritten, the others kept
         (the batched step's buffers: no allocation per step). ``xy`` (M, 2) float64 metres."""
-        _cast_batch(self._mode, self._occ, self._start, self._index, self._edges, xy, which, self.cw.cell_size,
+        _cast_batch(self._mode, self._code, self._start, self._bedges, xy, which, self.cw.cell_size,
                     self._cos, self._sin, self.sensor_range / self.cw.cell_size, dist, hits)

@@ -115,7 +115,7 @@ def _load(world: World | str) -> World:
 
 
 @njit(cache=True)
-def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, index, edges, pos, v, th, dt, gx, gy, rg, p1, code):
+def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, bedges, pos, v, th, dt, gx, gy, rg, p1, code):
     """Eq. (6) for every agent, the motion cut at the goal disc, and the exact disc-segment check.
 
     ``code``: 0 crash, 1 moved, 2 reached, 3 undecided by the raster (cell worlds never; the caller
@@ -151,7 +151,7 @@ def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, index, edges, pos, v,
         if mode == 0:
             c = _trace(lo, hi, occ, s, h, wm, hm, r, ax, ay, bx, by)
         else:
-            c = 1 if segment_clear_edges(start, index, edges, H, W, ax / s, ay / s, bx / s, by / s, r / s) else 0
+            c = 1 if segment_clear_edges(start, bedges, H, W, ax / s, ay / s, bx / s, by / s, r / s) else 0
         code[m] = 3 if c == 2 else (2 if (c == 1 and goal) else c)
 
 
@@ -265,7 +265,7 @@ class UAVCore:
         code = np.empty(self.agents, dtype=np.int64)
         cw, rc = self.cw, self.rays
         _move(rc._mode, cw.lower, cw.upper, cw._occ, cw.cell_size, cw.h, cw.width, cw.height, cw.radius,
-              *rc.shape, rc._start, rc._index, rc._edges, p0, v, th, self.dt, self.goal_xy[0], self.goal_xy[1],
+              *rc.shape, rc._start, rc._bedges, p0, v, th, self.dt, self.goal_xy[0], self.goal_xy[1],
               self.goal_radius, p1, code)
         unsure = code == 3
         if unsure.any():

@@ -100,7 +100,7 @@ def test_polygon_segment_test_matches_shapely():
     ang = rng.uniform(-np.pi, np.pi, len(a))
     b = a + rng.uniform(0, 2.5 * s, len(a))[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
     ref = cw.segments_free_exact(a, b)
-    got = np.array([segment_clear_edges(rc._start, rc._index, rc._edges, H, W, *(p / s), *(q / s), cw.radius / s)
+    got = np.array([segment_clear_edges(rc._start, rc._bedges, H, W, *(p / s), *(q / s), cw.radius / s)
                     for p, q in zip(a, b)])
     assert ref.sum() > 100 and (~ref).sum() > 50
     assert (got == ref).all()
