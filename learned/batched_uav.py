@@ -96,7 +96,8 @@ class BatchedUAVEnv:
             self.core.reset(done)
             self.ret[done] = 0.0
             self.episodes += done
-            obs = self.core.observations()
+            obs = next_obs.copy()
+            obs[done] = self.core.start_observation  # what observations() gives right after a reset
         else:
             obs = next_obs
         return UAVBatchStep(next_obs, obs, out["reward"], out["crashed"], out["reached"], out["terminated"],

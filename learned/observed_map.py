@@ -272,7 +272,3 @@ class ObservedMaps:
 
     def _scratch(self) -> tuple:
         return self._dirty, self._lab, self._stack, self._touch, self._todo
-
-    def at(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Each agent's multiplier at its cell (rows[m], cols[m])."""
-        return self.multiplier[np.arange(self.agents), rows, cols]

@@ -70,6 +70,18 @@ def _cumulative(P, xy, cs, hs, C, d_floor, gx, gy, out):
         out[m] = C * S / (d * (1.0 + obs))
 
 
+@njit(cache=True)
+def _multiplier_at(maps, per_position, xy, cs, out):
+    """``out[m]`` = the RS multiplier of the cell holding position ``xy[m]`` (metres; clipped to the
+    map) in ``maps[m]`` (one map per position) or ``maps[0]`` (one map for all)."""
+    H = maps.shape[1]
+    W = maps.shape[2]
+    for m in range(xy.shape[0]):
+        r = min(max(int(xy[m, 1] / cs), 0), H - 1)  # truncation = floor once clipped
+        c = min(max(int(xy[m, 0] / cs), 0), W - 1)
+        out[m] = maps[m if per_position else 0, r, c]
+
+
 Reading = Callable[[RewardConfig, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, float], np.ndarray]
 
 
@@ -117,15 +129,6 @@ class UAVReward:
     def uses_rs(self) -> bool:
         return self.cfg.rs != "none"
 
-    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(row, col) of the cell holding each position (clipped to the map)."""
-        s = self.world.cell_size
-        H, W = self.world.shape
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        r = np.minimum(np.maximum((p[:, 1] / s).astype(np.int64), 0), H - 1)  # truncation = floor once clipped
-        c = np.minimum(np.maximum((p[:, 0] / s).astype(np.int64), 0), W - 1)
-        return r, c
-
     def value(self, xy: np.ndarray, multiplier: np.ndarray | None = None) -> np.ndarray:
         """R after RS at positions (K, 2) metres; ``multiplier`` the per-position RS multiplier (K,)
         (None: the known map's)."""
@@ -139,9 +142,17 @@ class UAVReward:
         if not self.uses_rs:
             return base
         if multiplier is None:
-            r, c = self.cells(p)
-            multiplier = self.known_multiplier[r, c]
+            multiplier = self.multiplier_at(self.known_multiplier, p)
         return _apply_rs(base, np.asarray(multiplier), self.cfg)
+
+    def multiplier_at(self, maps: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """The multiplier of the cell holding each position ``xy`` (K, 2) metres: in ``maps`` (H, W),
+        one map for all, or ``maps[k]`` of ``maps`` (K, H, W), one map per position."""
+        p = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+        per_position = maps.ndim == 3
+        out = np.empty(len(p), dtype=maps.dtype)
+        _multiplier_at(maps if per_position else maps[None], per_position, p, self.world.cell_size, out)
+        return out
 
     def step(self, phi_prev: np.ndarray, value_next: np.ndarray, crashed: np.ndarray,
              reached: np.ndarray) -> np.ndarray:

@@ -155,6 +155,32 @@ def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, bedges, pos, v, th, d
         code[m] = 3 if c == 2 else (2 if (c == 1 and goal) else c)
 
 
+@njit(cache=True)
+def _observations(readings, speed, pos, sensor_range, v_max, width, height, z, out):
+    """Fill ``out`` (M, R + 4) float32: readings / range capped at 1, speed / v_max, x / W, y / H, z."""
+    R = readings.shape[1]
+    for m in range(readings.shape[0]):
+        for k in range(R):
+            out[m, k] = min(readings[m, k] / sensor_range, 1.0)
+        out[m, R] = speed[m] / v_max
+        out[m, R + 1] = pos[m, 0] / width
+        out[m, R + 2] = pos[m, 1] / height
+        out[m, R + 3] = z
+
+
+@njit(cache=True)
+def _reset_rows(which, pos, start_xy, speed, t, readings, start_readings, phi, start_phi):
+    """The start state (position, speed 0, step 0, the start's readings and potential) where ``which``."""
+    for m in range(which.shape[0]):
+        if which[m]:
+            pos[m, 0] = start_xy[0]
+            pos[m, 1] = start_xy[1]
+            speed[m] = 0.0
+            t[m] = 0
+            readings[m] = start_readings
+            phi[m] = start_phi
+
+
 class UAVCore:
     """The continuous world for ``agents`` agents at once: state arrays and one vectorised step."""
 
@@ -192,7 +218,6 @@ class UAVCore:
             self.observed = ObservedMaps(world.occ, config.reward.segmentation, world.goal, int(agents))
         self.obs_dim = config.rays + OBS_DIM_EXTRA
         self.agents = int(agents)
-        self._scale = np.array([self.cw.width, self.cw.height])
         self.pos = np.repeat(self.start_xy[None], self.agents, axis=0)
         self.speed = np.zeros(self.agents)
         self.t = np.zeros(self.agents, dtype=np.int64)
@@ -200,6 +225,8 @@ class UAVCore:
         self.readings = np.zeros((self.agents, config.rays))
         self._hits = np.full((self.agents, config.rays, 2), -1, dtype=np.int64)
         self.reset(np.ones(self.agents, dtype=bool))
+        #: The observation every episode starts with (all agents are at the start now).
+        self.start_observation = self.observations()[0].copy()
 
     # ------------------------------------------------------------------ observation
     def _sense(self, which: np.ndarray) -> None:
@@ -209,21 +236,18 @@ class UAVCore:
             self.observed.observe(self._hits, which)
 
     def observations(self) -> np.ndarray:
-        """(agents, 40) float32 observation of every agent (module docstring)."""
-        z = 1.0 if self.z > 0 else 0.0
+        """(agents, 40) float32 observation of every agent (module docstring); positions are inside
+        the map, so x / W and y / H are in [0, 1]."""
         out = np.empty((self.agents, self.obs_dim), dtype=np.float32)
-        out[:, : self.config.rays] = np.minimum(self.readings / self.sensor_range, 1.0)
-        out[:, -4] = self.speed / self.v_max
-        out[:, -3:-1] = self.pos / self._scale  # positions are inside the map
-        out[:, -1] = z
+        _observations(self.readings, self.speed, self.pos, self.sensor_range, self.v_max, self.cw.width,
+                      self.cw.height, 1.0 if self.z > 0 else 0.0, out)
         return out
 
     def values(self, xy: np.ndarray, start: bool = False) -> np.ndarray:
         """R after RS at each agent's position ``xy`` (agents, 2) under its map (``start``: one
         position under the map every episode starts with)."""
         if self.observed is not None and self.reward.uses_rs:
-            r, c = self.reward.cells(xy)
-            m = self.observed.initial_multiplier[r, c] if start else self.observed.at(r, c)
+            m = self.reward.multiplier_at(self.observed.initial_multiplier if start else self.observed.multiplier, xy)
             return self.reward.value(xy, m)
         return self.reward.value(xy)
 
@@ -234,18 +258,17 @@ class UAVCore:
         Every episode starts in the same state, so its readings, its observed map (the empty map
         plus the start's ray hits) and its potential are computed once and copied.
         """
-        which = np.asarray(which, dtype=bool)
+        which = np.asarray(which, dtype=np.bool_)
+        if which.shape != (self.agents,):
+            raise ParameterError(f"reset needs a ({self.agents},) mask of agents, got shape {which.shape}")
         if not hasattr(self, "_start_readings"):
             d, hits = self.rays.cast(self.start_xy[None])
             self._start_readings = d[0]
             if self.observed is not None:
                 self.observed.set_initial(hits[0])
             self._start_phi = float(self.values(self.start_xy[None], start=True)[0])
-        self.pos[which] = self.start_xy
-        self.speed[which] = 0.0
-        self.t[which] = 0
-        self.readings[which] = self._start_readings
-        self.phi[which] = self._start_phi
+        _reset_rows(which, self.pos, self.start_xy, self.speed, self.t, self.readings, self._start_readings,
+                    self.phi, self._start_phi)
         if self.observed is not None:
             self.observed.reset(which)
 
