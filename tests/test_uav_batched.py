@@ -82,6 +82,67 @@ def test_incremental_observed_segmentation_equals_full_recompute(name, region, p
     assert not om.occ[0].any() and om.occ[1].any()
 
 
+class FullCopyObservedMaps(ObservedMaps):
+    """Reference: the reset as it was first written, every map copied back whole from the initial one."""
+
+    def reset(self, which: np.ndarray) -> None:
+        idx = np.flatnonzero(which)
+        self.occ[idx] = self._occ0
+        self.multiplier[idx] = self._mult0
+        self.table[idx] = self._table0
+        self.tile_m[idx] = self._tile_m0
+
+
+@pytest.mark.parametrize("name, region, parts", [("fig13", 6, 2), ("env1", 5, 1), ("london", 6, 2)])
+def test_dirty_region_reset_equals_full_copy_over_random_episodes(name, region, parts):
+    """Random episodes with restarts: the reset that copies back only the regions an episode changed
+    leaves every array bit-equal to the whole-map copy, and the maps equal a full segmentation."""
+    w = load_world(name)
+    rc = RayCaster(ContinuousWorld.from_world(w), 36, 6 * w.cell_size)
+    params = SegmentationParams(region, parts)
+    M = 4
+    fast, ref = ObservedMaps(w.occ, params, w.goal, M), FullCopyObservedMaps(w.occ, params, w.goal, M)
+    _, start_hits = rc.cast(np.array(w.cell_to_xy(w.start))[None])
+    fast.set_initial(start_hits[0])
+    ref.set_initial(start_hits[0])
+    seen = [fast.occ[0].copy() for _ in range(M)]              # plain reference of each observed map
+    free = np.argwhere(~w.occ)
+    rng = np.random.default_rng(4)
+    resets = redone = 0
+    for step in range(40):
+        cells = free[rng.integers(len(free), size=M)]
+        _, hits = rc.cast((cells[:, ::-1] + 0.5) * w.cell_size)
+        which = rng.random(M) < 0.8
+        redone += fast.observe(hits, which)
+        ref.observe(hits, which)
+        for m in np.flatnonzero(which):
+            r, c = hits[m][hits[m, :, 0] >= 0].T
+            seen[m][r[w.occ[r, c]], c[w.occ[r, c]]] = True
+        done = rng.random(M) < 0.2
+        fast.reset(done)
+        ref.reset(done)
+        for m in np.flatnonzero(done):
+            seen[m] = fast._occ0.copy()
+        resets += done.sum()
+        for a in ("occ", "multiplier", "table", "tile_m"):
+            np.testing.assert_array_equal(getattr(fast, a), getattr(ref, a), err_msg=f"{a} after step {step}")
+        if step % 8 == 7:
+            for m in range(M):
+                np.testing.assert_array_equal(fast.occ[m], seen[m])
+                full = segment(seen[m], params, goal=w.goal)
+                np.testing.assert_array_equal(fast.table[m], full.table)
+                np.testing.assert_array_equal(fast.multiplier[m], full.multiplier(w.goal))
+    assert resets >= 10 and redone > 0
+
+
+def test_agent_masks_of_the_wrong_length_are_refused():
+    b = BatchedUAVEnv("fig13", 3, UAVConfig(map="observed"))
+    with pytest.raises(ParameterError):
+        b.core.reset(np.ones(2, dtype=bool))
+    with pytest.raises(ParameterError):
+        b.core.observed.observe(np.full((3, 36, 2), -1), np.ones(4, dtype=bool))
+
+
 def test_observed_map_mode_sees_walls_and_changes_the_rs_reward():
     w = load_world("fig13")
     cfg = RewardConfig(rs="hard")

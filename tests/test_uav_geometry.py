@@ -75,6 +75,22 @@ def test_hand_checked_readings_and_hit_cells():
     np.testing.assert_allclose(np.degrees(ray_angles(36))[:3], [0, 10, 20])
 
 
+@pytest.mark.parametrize("name", ["env1", "london"])
+def test_cast_into_overwrites_only_the_masked_rows(name):
+    w = load_world(name)
+    rc = RayCaster(ContinuousWorld.from_world(w), 36, 6 * w.cell_size)
+    free = np.argwhere(~w.occ)
+    xy = (free[np.random.default_rng(8).integers(len(free), size=20)][:, ::-1] + 0.5) * w.cell_size
+    which = np.arange(20) % 3 == 0
+    dist, hits = np.full((20, 36), -7.0), np.full((20, 36, 2), -7, dtype=np.int64)
+    rc.cast_into(xy, which, dist, hits)
+    d, h = rc.cast(xy[which])
+    np.testing.assert_array_equal(dist[which], d)
+    np.testing.assert_array_equal(hits[which], h)
+    assert (dist[~which] == -7.0).all() and (hits[~which] == -7).all()
+    assert (h[..., 0] >= 0).any()                    # some rays hit an obstacle cell
+
+
 def test_sensor_range_caps_and_bad_input():
     w = World(np.zeros((30, 30), dtype=bool), start=(0, 0), goal=(29, 29), name="open")
     cw = ContinuousWorld.from_world(w)
