@@ -64,7 +64,7 @@ def _first_crossing(o: float, inv: float, i: int, b: int) -> float:
     return _crossing(o, inv, i, b) if inv != 0.0 else math.inf
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cast_cells(code, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
     """Amanatides–Woo on the padded cell codes (cell units): (distance, hit row, hit col); -1s for
     edge/no hit. ``ix, iy`` inverse direction, ``sx, sy`` cell steps, ``bx, by`` side offsets."""
@@ -122,7 +122,7 @@ def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by) -> float:
     return tn / den
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
     """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col); ``code`` the
     padded frame (only its :data:`OUTSIDE` border is read), other arguments as :func:`_cast_cells`."""
