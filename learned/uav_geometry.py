@@ -125,7 +125,8 @@ def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by) -> float:
 @njit(cache=True, inline="always")
 def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
     """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col); ``code`` the
-    padded frame (only its :data:`OUTSIDE` border is read), other arguments as :func:`_cast_cells`."""
+    padded cell codes (0: empty bucket, 1: edges in the bucket, :data:`OUTSIDE`; the one look-up per
+    step skips the bucket bounds of the empty cells), other arguments as :func:`_cast_cells`."""
     H = code.shape[0] - 2
     W = code.shape[1] - 2
     j = int(math.floor(ox))
@@ -135,12 +136,14 @@ def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap
     tx = _first_crossing(ox, ix, j, bx)
     ty = _first_crossing(oy, iy, i, by)
     best = math.inf
+    cd = code[i + 1, j + 1]
     while True:
-        c = i * W + j
-        for q in range(start[c], start[c + 1]):
-            t = _ray_segment(ox, oy, dx, dy, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3])
-            if t < best:
-                best = t
+        if cd != 0:
+            c = i * W + j
+            for q in range(start[c], start[c + 1]):
+                t = _ray_segment(ox, oy, dx, dy, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3])
+                if t < best:
+                    best = t
         t_exit = min(tx, ty)
         if best <= t_exit:
             if best >= cap:
@@ -156,7 +159,8 @@ def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap
         else:
             i += sy
             ty = _crossing(oy, iy, i, by)
-        if code[i + 1, j + 1] == OUTSIDE:
+        cd = code[i + 1, j + 1]
+        if cd == OUTSIDE:
             return t_exit, -1, -1
 
 
@@ -285,7 +289,7 @@ def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray]:
     order = np.argsort(flat, kind="stable")
     start = np.zeros(H * W + 1, dtype=np.int64)
     np.add.at(start, flat + 1, 1)
-    return np.cumsum(start), np.ascontiguousarray(edges[own[order]])
+    return np.cumsum(start).astype(np.int32), np.ascontiguousarray(edges[own[order]])  # int32: half the cache
 
 
 class RayCaster:
@@ -304,17 +308,18 @@ class RayCaster:
         self._sin = np.ascontiguousarray(np.sin(self.angles))
         H, W = cw.world.shape
         self.shape = (H, W)
-        # cell codes with a one-cell frame (0 free, 1 obstacle, OUTSIDE), so a step is one look-up
+        # cell codes with a one-cell frame, so a step is one look-up: OUTSIDE, and inside 1 for an
+        # obstacle cell (cell worlds) or a cell whose edge bucket is not empty (polygon worlds), else 0
         self._code = np.full((H + 2, W + 2), OUTSIDE, dtype=np.int8)
         if cw.from_cells:
             self._mode = 0
             self._code[1:-1, 1:-1] = cw.world.occ
-            self._start = np.zeros(H * W + 1, dtype=np.int64)
+            self._start = np.zeros(H * W + 1, dtype=np.int32)
             self._bedges = np.zeros((0, 4))
         else:
             self._mode = 1
-            self._code[1:-1, 1:-1] = 0
             self._start, self._bedges = _edge_buckets(cw)
+            self._code[1:-1, 1:-1] = (np.diff(self._start) > 0).reshape(H, W)
         self.cast(np.array([[cw.width / 2, cw.height / 2]]))  # compile / load the kernel now
 
     def cast(self, xy: np.ndarray, inside_check: bool = False) -> tuple[np.ndarray, np.ndarray]:

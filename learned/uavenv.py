@@ -156,6 +156,36 @@ def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, bedges, pos, v, th, d
 
 
 @njit(cache=True)
+def _settle(code, p1, v, pos, speed, t, crashed, reached, sense):
+    """Apply the move outcomes ``code`` (0 crash, 1 moved, 2 reached): an agent that did not crash
+    is at ``p1`` with speed ``v``, a crashed one stays with speed 0; every step counts. ``sense``:
+    the agents that moved and did not reach (they cast their rays)."""
+    for m in range(code.shape[0]):
+        c = code[m]
+        crashed[m] = c == 0
+        reached[m] = c == 2
+        sense[m] = c == 1
+        if c == 0:
+            speed[m] = 0.0
+        else:
+            pos[m, 0] = p1[m, 0]
+            pos[m, 1] = p1[m, 1]
+            speed[m] = v[m]
+        t[m] += 1
+
+
+@njit(cache=True)
+def _outcomes(crashed, reached, value_next, phi, t, crash_ends, step_cap, terminated, truncated):
+    """Keep Φ of the new position where the agent moved; terminated = reached or an ending crash,
+    truncated = the step cap without termination."""
+    for m in range(crashed.shape[0]):
+        if not crashed[m]:
+            phi[m] = value_next[m]
+        terminated[m] = reached[m] or (crashed[m] and crash_ends)
+        truncated[m] = not terminated[m] and t[m] >= step_cap
+
+
+@njit(cache=True)
 def _observations(readings, speed, pos, sensor_range, v_max, width, height, z, out):
     """Fill ``out`` (M, R + 4) float32: readings / range capped at 1, speed / v_max, x / W, y / H, z."""
     R = readings.shape[1]
@@ -295,18 +325,13 @@ class UAVCore:
             ok = cw.segments_free_exact(p0[unsure], p1[unsure])
             hit = np.hypot(*(p1[unsure] - self.goal_xy).T) <= self.goal_radius * (1 + 1e-12)
             code[unsure] = np.where(ok, np.where(hit, 2, 1), 0)
-        crashed = code == 0
-        reached = code == 2
-        moved = ~crashed
-        self.pos = np.where(moved[:, None], p1, p0)
-        self.speed = np.where(moved, v, 0.0)
-        self.t += 1
-        self._sense(moved & ~reached)
+        crashed, reached, sense = (np.empty(self.agents, dtype=np.bool_) for _ in range(3))
+        _settle(code, p1, v, self.pos, self.speed, self.t, crashed, reached, sense)
+        self._sense(sense)
         value_next = self.values(self.pos)
         reward = self.reward.step(self.phi, value_next, crashed, reached)
-        self.phi = np.where(moved, value_next, self.phi)
-        terminated = reached | (crashed & self.crash_ends)
-        truncated = ~terminated & (self.t >= self.step_cap)
+        terminated, truncated = np.empty(self.agents, dtype=np.bool_), np.empty(self.agents, dtype=np.bool_)
+        _outcomes(crashed, reached, value_next, self.phi, self.t, self.crash_ends, self.step_cap, terminated, truncated)
         return {"reward": reward, "crashed": crashed, "reached": reached, "terminated": terminated,
                 "truncated": truncated}
 
