@@ -147,6 +147,8 @@ def _observe(occ, mult, table, tile_m, truth, hits, active, r0s, c0s, hs, ws, cl
                         dirty[i] = True
                         todo[nt] = i
                         nt += 1
+        if nt == 0:
+            continue  # most agents see nothing new; a call with its array views costs ~0.5 µs
         _refresh(occ[m], mult[m], table[m], tile_m[m], todo, nt, r0s, c0s, hs, ws, cls, bmaps, exit_k,
                  goal_u, goal_v, s, Rr, Rc, nb, lab, stack, touch)
         for t in range(nt):
