@@ -214,7 +214,7 @@ def _orient(ax, ay, bx, by, cx, cy) -> float:
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
     """Squared distance between segments a-b and c-d (0 when they cross or touch)."""
     o1 = _orient(ax, ay, bx, by, cx, cy)
@@ -227,7 +227,7 @@ def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
                min(_point_segment_d2(cx, cy, ax, ay, bx, by), _point_segment_d2(dx, dy, ax, ay, bx, by)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def segment_clear_edges(start, bedges, H, W, ax, ay, bx, by, r) -> bool:
     """Exact test (cell units) that the disc of radius ``r > 0`` moving along a-b stays at least
     ``r`` from every bucketed polygon edge and inside the map frame.
