@@ -159,12 +159,14 @@ def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, bedges, pos, v, th, d
 def _settle(code, p1, v, pos, speed, t, crashed, reached, sense):
     """Apply the move outcomes ``code`` (0 crash, 1 moved, 2 reached): an agent that did not crash
     is at ``p1`` with speed ``v``, a crashed one stays with speed 0; every step counts. ``sense``:
-    the agents that moved and did not reach (they cast their rays)."""
+    the agents that moved to a new point and did not reach (they cast their rays; an agent at the
+    same point, v = 0, keeps its readings, which are always those of its position, and its
+    observed map, which already holds what they hit)."""
     for m in range(code.shape[0]):
         c = code[m]
         crashed[m] = c == 0
         reached[m] = c == 2
-        sense[m] = c == 1
+        sense[m] = c == 1 and (p1[m, 0] != pos[m, 0] or p1[m, 1] != pos[m, 1])
         if c == 0:
             speed[m] = 0.0
         else:

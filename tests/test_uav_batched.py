@@ -135,6 +135,22 @@ def test_dirty_region_reset_equals_full_copy_over_random_episodes(name, region, 
     assert resets >= 10 and redone > 0
 
 
+def test_an_agent_that_stays_put_keeps_the_readings_of_its_position():
+    b = BatchedUAVEnv("env1", 4, UAVConfig(map="observed", reward=RewardConfig(rs="hard")), seeds=range(4))
+    b.reset()
+    for _ in range(3):
+        b.step(b.sample_actions())
+    before = [b.core.readings.copy(), b.core.observed.occ.copy(), b.core.observed.multiplier.copy()]
+    acts = b.sample_actions()
+    acts[:2, 0] = 0.0                                   # agents 0 and 1 hover, 2 and 3 fly
+    st = b.step(acts)
+    d, _ = b.core.rays.cast(st.position)
+    np.testing.assert_array_equal(st.next_obs[:, :36], np.minimum(d / b.core.sensor_range, 1.0).astype(np.float32))
+    for a, was in zip((b.core.observed.occ, b.core.observed.multiplier), before[1:]):
+        np.testing.assert_array_equal(a[:2], was[:2])
+    np.testing.assert_array_equal(b.core.readings[:2], before[0][:2])
+
+
 def test_agent_masks_of_the_wrong_length_are_refused():
     b = BatchedUAVEnv("fig13", 3, UAVConfig(map="observed"))
     with pytest.raises(ParameterError):
