@@ -43,14 +43,14 @@ def ray_angles(rays: int) -> np.ndarray:
     return 2.0 * np.pi * np.arange(int(rays)) / int(rays)
 
 
+OUTSIDE = 2  # value of the one-cell frame of the padded cell codes (0 free, 1 obstacle)
+
+
 @njit(cache=True, inline="always")
-def _crossing(o: float, inv: float, i: int) -> float:
-    """Ray parameter where coordinate ``o + t d`` leaves cell index ``i`` (``inv = 1/d``; inf if d = 0)."""
-    if inv > 0.0:
-        return (i + 1 - o) * inv
-    if inv < 0.0:
-        return (i - o) * inv
-    return math.inf
+def _crossing(o: float, inv: float, i: int, b: int) -> float:
+    """Ray parameter where coordinate ``o + t d`` leaves cell index ``i`` (``inv = 1/d``, ``b`` = 1
+    when d > 0: the cell's far side is ``i + 1``; 0 when d < 0: its near side ``i``)."""
+    return (i + b - o) * inv
 
 
 @njit(cache=True, inline="always")
@@ -59,38 +59,38 @@ def _inverse(d: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _walk_start(ox, oy, dx, dy, i, j):
-    """Steps, inverse direction and first crossing parameters of a ray starting in cell (i, j)."""
-    ix = _inverse(dx)
-    iy = _inverse(dy)
-    return (1 if dx > 0 else -1), (1 if dy > 0 else -1), ix, iy, _crossing(ox, ix, j), _crossing(oy, iy, i)
+def _first_crossing(o: float, inv: float, i: int, b: int) -> float:
+    """:func:`_crossing` of the start cell; inf when the ray does not move along this axis."""
+    return _crossing(o, inv, i, b) if inv != 0.0 else math.inf
 
 
-@njit(cache=True)
-def _cast_cells(occ, ox, oy, dx, dy, cap):
-    """Amanatides–Woo on ``occ`` (cell units): (distance, hit row, hit col); -1s for edge/no hit."""
-    H, W = occ.shape
+@njit(cache=True, inline="always")
+def _cast_cells(code, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
+    """Amanatides–Woo on the padded cell codes (cell units): (distance, hit row, hit col); -1s for
+    edge/no hit. ``ix, iy`` inverse direction, ``sx, sy`` cell steps, ``bx, by`` side offsets."""
     j = int(math.floor(ox))
     i = int(math.floor(oy))
-    if i < 0 or i >= H or j < 0 or j >= W:
+    if i < 0 or i >= code.shape[0] - 2 or j < 0 or j >= code.shape[1] - 2:
         return 0.0, -1, -1
-    if occ[i, j]:
+    if code[i + 1, j + 1] != 0:
         return 0.0, i, j
-    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
+    tx = _first_crossing(ox, ix, j, bx)
+    ty = _first_crossing(oy, iy, i, by)
     while True:
         if tx <= ty:
             t = tx
             j += sx
-            tx = _crossing(ox, ix, j)
+            tx = _crossing(ox, ix, j, bx)
         else:
             t = ty
             i += sy
-            ty = _crossing(oy, iy, i)
+            ty = _crossing(oy, iy, i, by)
         if t >= cap:
             return cap, -1, -1
-        if i < 0 or i >= H or j < 0 or j >= W:
-            return t, -1, -1
-        if occ[i, j]:
+        c = code[i + 1, j + 1]
+        if c != 0:
+            if c == OUTSIDE:
+                return t, -1, -1
             return t, i, j
 
 
@@ -122,22 +122,28 @@ def _ray_segment(ox, oy, dx, dy, ax, ay, bx, by) -> float:
     return tn / den
 
 
-@njit(cache=True)
-def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
-    """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col)."""
+@njit(cache=True, inline="always")
+def _cast_edges(code, start, bedges, ox, oy, dx, dy, ix, iy, sx, sy, bx, by, cap):
+    """Bucketed polygon-edge ray cast (cell units): (distance, hit row, hit col); ``code`` the
+    padded cell codes (0: empty bucket, 1: edges in the bucket, :data:`OUTSIDE`; the one look-up per
+    step skips the bucket bounds of the empty cells), other arguments as :func:`_cast_cells`."""
+    H = code.shape[0] - 2
+    W = code.shape[1] - 2
     j = int(math.floor(ox))
     i = int(math.floor(oy))
     if i < 0 or i >= H or j < 0 or j >= W:
         return 0.0, -1, -1
-    sx, sy, ix, iy, tx, ty = _walk_start(ox, oy, dx, dy, i, j)
+    tx = _first_crossing(ox, ix, j, bx)
+    ty = _first_crossing(oy, iy, i, by)
     best = math.inf
+    cd = code[i + 1, j + 1]
     while True:
-        c = i * W + j
-        for q in range(start[c], start[c + 1]):
-            e = index[q]
-            t = _ray_segment(ox, oy, dx, dy, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3])
-            if t < best:
-                best = t
+        if cd != 0:
+            c = i * W + j
+            for q in range(start[c], start[c + 1]):
+                t = _ray_segment(ox, oy, dx, dy, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3])
+                if t < best:
+                    best = t
         t_exit = min(tx, ty)
         if best <= t_exit:
             if best >= cap:
@@ -149,27 +155,47 @@ def _cast_edges(start, index, edges, H, W, ox, oy, dx, dy, cap):
             return cap, -1, -1
         if tx <= ty:
             j += sx
-            tx = _crossing(ox, ix, j)
+            tx = _crossing(ox, ix, j, bx)
         else:
             i += sy
-            ty = _crossing(oy, iy, i)
-        if i < 0 or i >= H or j < 0 or j >= W:
+            ty = _crossing(oy, iy, i, by)
+        cd = code[i + 1, j + 1]
+        if cd == OUTSIDE:
             return t_exit, -1, -1
 
 
 @njit(cache=True)
-def _cast_batch(mode, occ, start, index, edges, xs, ys, cos_, sin_, cap, dist, hit_r, hit_c):
-    """All rays of all positions (cell units); fills ``dist``/``hit_r``/``hit_c`` (M, R)."""
-    H, W = occ.shape
-    for m in range(xs.shape[0]):
-        for k in range(cos_.shape[0]):
+def _cast_batch(mode, code, start, bedges, pos, which, s, cos_, sin_, cap, dist, hits):
+    """All rays of the positions ``pos`` (M, 2) metres where ``which``; fills ``dist`` (M, R) metres
+    and ``hits`` (M, R, 2) (row, col), leaving the rows of the other positions untouched.
+
+    Ray-outer: each ray's direction constants are derived once per call, not once per position.
+    """
+    M = pos.shape[0]
+    xs = np.empty(M)
+    ys = np.empty(M)
+    for m in range(M):
+        xs[m] = pos[m, 0] / s
+        ys[m] = pos[m, 1] / s
+    for k in range(cos_.shape[0]):
+        dx = cos_[k]
+        dy = sin_[k]
+        ix = _inverse(dx)
+        iy = _inverse(dy)
+        sx = 1 if dx > 0 else -1
+        sy = 1 if dy > 0 else -1
+        bx = 1 if ix > 0.0 else 0
+        by = 1 if iy > 0.0 else 0
+        for m in range(M):
+            if not which[m]:
+                continue
             if mode == 0:
-                d, r, c = _cast_cells(occ, xs[m], ys[m], cos_[k], sin_[k], cap)
+                d, r, c = _cast_cells(code, xs[m], ys[m], dx, dy, ix, iy, sx, sy, bx, by, cap)
             else:
-                d, r, c = _cast_edges(start, index, edges, H, W, xs[m], ys[m], cos_[k], sin_[k], cap)
-            dist[m, k] = d
-            hit_r[m, k] = r
-            hit_c[m, k] = c
+                d, r, c = _cast_edges(code, start, bedges, xs[m], ys[m], dx, dy, ix, iy, sx, sy, bx, by, cap)
+            dist[m, k] = d * s
+            hits[m, k, 0] = r
+            hits[m, k, 1] = c
 
 
 @njit(cache=True, inline="always")
@@ -188,7 +214,7 @@ def _orient(ax, ay, bx, by, cx, cy) -> float:
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
     """Squared distance between segments a-b and c-d (0 when they cross or touch)."""
     o1 = _orient(ax, ay, bx, by, cx, cy)
@@ -201,8 +227,8 @@ def _segment_segment_d2(ax, ay, bx, by, cx, cy, dx, dy) -> float:
                min(_point_segment_d2(cx, cy, ax, ay, bx, by), _point_segment_d2(dx, dy, ax, ay, bx, by)))
 
 
-@njit(cache=True)
-def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
+@njit(cache=True, inline="always")
+def segment_clear_edges(start, bedges, H, W, ax, ay, bx, by, r) -> bool:
     """Exact test (cell units) that the disc of radius ``r > 0`` moving along a-b stays at least
     ``r`` from every bucketed polygon edge and inside the map frame.
 
@@ -221,14 +247,15 @@ def segment_clear_edges(start, index, edges, H, W, ax, ay, bx, by, r) -> bool:
         for j in range(c0, c1 + 1):
             c = i * W + j
             for q in range(start[c], start[c + 1]):
-                e = index[q]
-                if _segment_segment_d2(ax, ay, bx, by, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]) < r2:
+                if _segment_segment_d2(ax, ay, bx, by, bedges[q, 0], bedges[q, 1], bedges[q, 2], bedges[q, 3]) < r2:
                     return False
     return True
 
 
-def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Polygon edges in cell units (E, 4) and their cell buckets as CSR (start (H·W+1,), index).
+def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray]:
+    """Polygon edges in cell units bucketed by cell as CSR: ``start`` (H·W+1,) and ``bedges``
+    (nnz, 4), the edges of cell ``c`` being ``bedges[start[c]:start[c + 1]]`` (an edge is copied
+    into every bucket it meets, so a ray reads its buckets' edges contiguously).
 
     Candidates are the cells of each edge's bounding box; shapely keeps those the edge meets
     (about half of them on the London block, whose edges run at every angle).
@@ -262,7 +289,7 @@ def _edge_buckets(cw: ContinuousWorld) -> tuple[np.ndarray, np.ndarray, np.ndarr
     order = np.argsort(flat, kind="stable")
     start = np.zeros(H * W + 1, dtype=np.int64)
     np.add.at(start, flat + 1, 1)
-    return edges, np.cumsum(start), np.ascontiguousarray(own[order])
+    return np.cumsum(start).astype(np.int32), np.ascontiguousarray(edges[own[order]])  # int32: half the cache
 
 
 class RayCaster:
@@ -281,16 +308,18 @@ class RayCaster:
         self._sin = np.ascontiguousarray(np.sin(self.angles))
         H, W = cw.world.shape
         self.shape = (H, W)
+        # cell codes with a one-cell frame, so a step is one look-up: OUTSIDE, and inside 1 for an
+        # obstacle cell (cell worlds) or a cell whose edge bucket is not empty (polygon worlds), else 0
+        self._code = np.full((H + 2, W + 2), OUTSIDE, dtype=np.int8)
         if cw.from_cells:
             self._mode = 0
-            self._occ = np.ascontiguousarray(cw.world.occ)
-            self._edges = np.zeros((0, 4))
-            self._start = np.zeros(H * W + 1, dtype=np.int64)
-            self._index = np.zeros(0, dtype=np.int64)
+            self._code[1:-1, 1:-1] = cw.world.occ
+            self._start = np.zeros(H * W + 1, dtype=np.int32)
+            self._bedges = np.zeros((0, 4))
         else:
             self._mode = 1
-            self._occ = np.zeros((H, W), dtype=bool)
-            self._edges, self._start, self._index = _edge_buckets(cw)
+            self._start, self._bedges = _edge_buckets(cw)
+            self._code[1:-1, 1:-1] = (np.diff(self._start) > 0).reshape(H, W)
         self.cast(np.array([[cw.width / 2, cw.height / 2]]))  # compile / load the kernel now
 
     def cast(self, xy: np.ndarray, inside_check: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -299,17 +328,19 @@ class RayCaster:
         ``xy`` (M, 2) metres. ``inside_check`` zeroes the readings of positions inside an obstacle
         (exact test; only polygon worlds need it, cell worlds read 0 there anyway).
         """
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        s = self.cw.cell_size
+        p = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
         M = len(p)
         dist = np.empty((M, self.rays))
-        hr = np.empty((M, self.rays), dtype=np.int64)
-        hc = np.empty((M, self.rays), dtype=np.int64)
-        _cast_batch(self._mode, self._occ, self._start, self._index, self._edges,
-                    np.ascontiguousarray(p[:, 0] / s), np.ascontiguousarray(p[:, 1] / s),
-                    self._cos, self._sin, self.sensor_range / s, dist, hr, hc)
-        dist *= s
+        hits = np.empty((M, self.rays, 2), dtype=np.int64)
+        self.cast_into(p, np.ones(M, dtype=np.bool_), dist, hits)
         if inside_check and self._mode == 1 and self.cw.polygons:
             inside = self.cw.clearance_exact(p) <= 0.0
             dist[inside] = 0.0
-        return dist, np.stack([hr, hc], axis=-1)
+        return dist, hits
+
+    def cast_into(self, xy: np.ndarray, which: np.ndarray, dist: np.ndarray, hits: np.ndarray) -> None:
+        """:meth:`cast` in place for the positions where ``which`` (M,) is True: their rows of
+        ``dist`` (M, R) float64 and ``hits`` (M, R, 2) int64 are overwritten, the others kept
+        (the batched step's buffers: no allocation per step). ``xy`` (M, 2) float64 metres."""
+        _cast_batch(self._mode, self._code, self._start, self._bedges, xy, which, self.cw.cell_size,
+                    self._cos, self._sin, self.sensor_range / self.cw.cell_size, dist, hits)

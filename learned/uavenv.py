@@ -115,7 +115,7 @@ def _load(world: World | str) -> World:
 
 
 @njit(cache=True)
-def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, index, edges, pos, v, th, dt, gx, gy, rg, p1, code):
+def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, bedges, pos, v, th, dt, gx, gy, rg, p1, code):
     """Eq. (6) for every agent, the motion cut at the goal disc, and the exact disc-segment check.
 
     ``code``: 0 crash, 1 moved, 2 reached, 3 undecided by the raster (cell worlds never; the caller
@@ -151,8 +151,66 @@ def _move(mode, lo, hi, occ, s, h, wm, hm, r, H, W, start, index, edges, pos, v,
         if mode == 0:
             c = _trace(lo, hi, occ, s, h, wm, hm, r, ax, ay, bx, by)
         else:
-            c = 1 if segment_clear_edges(start, index, edges, H, W, ax / s, ay / s, bx / s, by / s, r / s) else 0
+            c = 1 if segment_clear_edges(start, bedges, H, W, ax / s, ay / s, bx / s, by / s, r / s) else 0
         code[m] = 3 if c == 2 else (2 if (c == 1 and goal) else c)
+
+
+@njit(cache=True)
+def _settle(code, p1, v, pos, speed, t, crashed, reached, sense):
+    """Apply the move outcomes ``code`` (0 crash, 1 moved, 2 reached): an agent that did not crash
+    is at ``p1`` with speed ``v``, a crashed one stays with speed 0; every step counts. ``sense``:
+    the agents that moved to a new point and did not reach (they cast their rays; an agent at the
+    same point, v = 0, keeps its readings, which are always those of its position, and its
+    observed map, which already holds what they hit)."""
+    for m in range(code.shape[0]):
+        c = code[m]
+        crashed[m] = c == 0
+        reached[m] = c == 2
+        sense[m] = c == 1 and (p1[m, 0] != pos[m, 0] or p1[m, 1] != pos[m, 1])
+        if c == 0:
+            speed[m] = 0.0
+        else:
+            pos[m, 0] = p1[m, 0]
+            pos[m, 1] = p1[m, 1]
+            speed[m] = v[m]
+        t[m] += 1
+
+
+@njit(cache=True)
+def _outcomes(crashed, reached, value_next, phi, t, crash_ends, step_cap, terminated, truncated):
+    """Keep Φ of the new position where the agent moved; terminated = reached or an ending crash,
+    truncated = the step cap without termination."""
+    for m in range(crashed.shape[0]):
+        if not crashed[m]:
+            phi[m] = value_next[m]
+        terminated[m] = reached[m] or (crashed[m] and crash_ends)
+        truncated[m] = not terminated[m] and t[m] >= step_cap
+
+
+@njit(cache=True)
+def _observations(readings, speed, pos, sensor_range, v_max, width, height, z, out):
+    """Fill ``out`` (M, R + 4) float32: readings / range capped at 1, speed / v_max, x / W, y / H, z."""
+    R = readings.shape[1]
+    for m in range(readings.shape[0]):
+        for k in range(R):
+            out[m, k] = min(readings[m, k] / sensor_range, 1.0)
+        out[m, R] = speed[m] / v_max
+        out[m, R + 1] = pos[m, 0] / width
+        out[m, R + 2] = pos[m, 1] / height
+        out[m, R + 3] = z
+
+
+@njit(cache=True)
+def _reset_rows(which, pos, start_xy, speed, t, readings, start_readings, phi, start_phi):
+    """The start state (position, speed 0, step 0, the start's readings and potential) where ``which``."""
+    for m in range(which.shape[0]):
+        if which[m]:
+            pos[m, 0] = start_xy[0]
+            pos[m, 1] = start_xy[1]
+            speed[m] = 0.0
+            t[m] = 0
+            readings[m] = start_readings
+            phi[m] = start_phi
 
 
 class UAVCore:
@@ -192,43 +250,36 @@ class UAVCore:
             self.observed = ObservedMaps(world.occ, config.reward.segmentation, world.goal, int(agents))
         self.obs_dim = config.rays + OBS_DIM_EXTRA
         self.agents = int(agents)
-        self._scale = np.array([self.cw.width, self.cw.height])
         self.pos = np.repeat(self.start_xy[None], self.agents, axis=0)
         self.speed = np.zeros(self.agents)
         self.t = np.zeros(self.agents, dtype=np.int64)
         self.phi = np.zeros(self.agents)
         self.readings = np.zeros((self.agents, config.rays))
+        self._hits = np.full((self.agents, config.rays, 2), -1, dtype=np.int64)
         self.reset(np.ones(self.agents, dtype=bool))
+        #: The observation every episode starts with (all agents are at the start now).
+        self.start_observation = self.observations()[0].copy()
 
     # ------------------------------------------------------------------ observation
     def _sense(self, which: np.ndarray) -> None:
         """Cast the rays of the agents in ``which`` and (observed map) mark what they hit."""
-        idx = np.flatnonzero(which)
-        if not len(idx):
-            return
-        d, hits = self.rays.cast(self.pos[idx])
-        self.readings[idx] = d
+        self.rays.cast_into(self.pos, which, self.readings, self._hits)
         if self.observed is not None:
-            full = np.full((self.agents, self.config.rays, 2), -1, dtype=np.int64)
-            full[idx] = hits
-            self.observed.observe(full)
+            self.observed.observe(self._hits, which)
 
     def observations(self) -> np.ndarray:
-        """(agents, 40) float32 observation of every agent (module docstring)."""
-        z = 1.0 if self.z > 0 else 0.0
+        """(agents, 40) float32 observation of every agent (module docstring); positions are inside
+        the map, so x / W and y / H are in [0, 1]."""
         out = np.empty((self.agents, self.obs_dim), dtype=np.float32)
-        out[:, : self.config.rays] = np.minimum(self.readings / self.sensor_range, 1.0)
-        out[:, -4] = self.speed / self.v_max
-        out[:, -3:-1] = self.pos / self._scale  # positions are inside the map
-        out[:, -1] = z
+        _observations(self.readings, self.speed, self.pos, self.sensor_range, self.v_max, self.cw.width,
+                      self.cw.height, 1.0 if self.z > 0 else 0.0, out)
         return out
 
     def values(self, xy: np.ndarray, start: bool = False) -> np.ndarray:
         """R after RS at each agent's position ``xy`` (agents, 2) under its map (``start``: one
         position under the map every episode starts with)."""
         if self.observed is not None and self.reward.uses_rs:
-            r, c = self.reward.cells(xy)
-            m = self.observed.initial_multiplier[r, c] if start else self.observed.at(r, c)
+            m = self.reward.multiplier_at(self.observed.initial_multiplier if start else self.observed.multiplier, xy)
             return self.reward.value(xy, m)
         return self.reward.value(xy)
 
@@ -239,18 +290,17 @@ class UAVCore:
         Every episode starts in the same state, so its readings, its observed map (the empty map
         plus the start's ray hits) and its potential are computed once and copied.
         """
-        which = np.asarray(which, dtype=bool)
+        which = np.asarray(which, dtype=np.bool_)
+        if which.shape != (self.agents,):
+            raise ParameterError(f"reset needs a ({self.agents},) mask of agents, got shape {which.shape}")
         if not hasattr(self, "_start_readings"):
             d, hits = self.rays.cast(self.start_xy[None])
             self._start_readings = d[0]
             if self.observed is not None:
                 self.observed.set_initial(hits[0])
             self._start_phi = float(self.values(self.start_xy[None], start=True)[0])
-        self.pos[which] = self.start_xy
-        self.speed[which] = 0.0
-        self.t[which] = 0
-        self.readings[which] = self._start_readings
-        self.phi[which] = self._start_phi
+        _reset_rows(which, self.pos, self.start_xy, self.speed, self.t, self.readings, self._start_readings,
+                    self.phi, self._start_phi)
         if self.observed is not None:
             self.observed.reset(which)
 
@@ -270,25 +320,20 @@ class UAVCore:
         code = np.empty(self.agents, dtype=np.int64)
         cw, rc = self.cw, self.rays
         _move(rc._mode, cw.lower, cw.upper, cw._occ, cw.cell_size, cw.h, cw.width, cw.height, cw.radius,
-              *rc.shape, rc._start, rc._index, rc._edges, p0, v, th, self.dt, self.goal_xy[0], self.goal_xy[1],
+              *rc.shape, rc._start, rc._bedges, p0, v, th, self.dt, self.goal_xy[0], self.goal_xy[1],
               self.goal_radius, p1, code)
         unsure = code == 3
         if unsure.any():
             ok = cw.segments_free_exact(p0[unsure], p1[unsure])
             hit = np.hypot(*(p1[unsure] - self.goal_xy).T) <= self.goal_radius * (1 + 1e-12)
             code[unsure] = np.where(ok, np.where(hit, 2, 1), 0)
-        crashed = code == 0
-        reached = code == 2
-        moved = ~crashed
-        self.pos = np.where(moved[:, None], p1, p0)
-        self.speed = np.where(moved, v, 0.0)
-        self.t += 1
-        self._sense(moved & ~reached)
+        crashed, reached, sense = (np.empty(self.agents, dtype=np.bool_) for _ in range(3))
+        _settle(code, p1, v, self.pos, self.speed, self.t, crashed, reached, sense)
+        self._sense(sense)
         value_next = self.values(self.pos)
         reward = self.reward.step(self.phi, value_next, crashed, reached)
-        self.phi = np.where(moved, value_next, self.phi)
-        terminated = reached | (crashed & self.crash_ends)
-        truncated = ~terminated & (self.t >= self.step_cap)
+        terminated, truncated = np.empty(self.agents, dtype=np.bool_), np.empty(self.agents, dtype=np.bool_)
+        _outcomes(crashed, reached, value_next, self.phi, self.t, self.crash_ends, self.step_cap, terminated, truncated)
         return {"reward": reward, "crashed": crashed, "reached": reached, "terminated": terminated,
                 "truncated": truncated}
 
