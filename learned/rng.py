@@ -15,8 +15,9 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _INV53 = 1.0 / float(1 << 53)
 
 #: Stream ids: exploration (ε test and random action), replay sampling, weight initialisation,
-#: tie-breaking among equal greedy values (the tabular learner), exploring starts (the env).
-EXPLORE, SAMPLE, INIT, TIES, START = 1, 2, 3, 4, 5
+#: tie-breaking among equal greedy values (the tabular learner), exploring starts (the env), the
+#: policy noise of a stochastic actor's updates (FRSVG).
+EXPLORE, SAMPLE, INIT, TIES, START, NOISE = 1, 2, 3, 4, 5, 6
 
 
 def mix64(z: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ the current observation), any ``lstm > 0`` the recurrent mode.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import numpy as np
 
@@ -34,8 +34,10 @@ def _positive_int(name: str, v: Any, allow_zero: bool = False) -> None:
 
 
 @dataclass(frozen=True)
-class DDPGConfig:
-    """Hyper-parameters of one DDPG agent; ``None`` fields are derived from the world."""
+class ActorCriticConfig:
+    """What every batched (recurrent) actor-critic agent of the shared trainer has (networks,
+    BPTT, replay, update schedule, world settings); ``None`` fields are derived from the world.
+    :class:`DDPGConfig` adds its exploration noise, :class:`learned.frsvg.FRSVGConfig` its policy's σ bounds."""
 
     actor_hidden: tuple[int, ...] = (256, 256)   # FC layers before the LSTM (ReLU)
     lstm: int = 256                              # LSTM width; 0: feed-forward
@@ -53,10 +55,7 @@ class DDPGConfig:
     capacity: int | None = None                  # transitions per agent; None: N × 100000
     learning_starts: int | None = None           # lockstep steps before learning; None: batch size
     update_every: int = 1                        # environment steps between gradient updates
-    sigma_start: float = 1.0                     # Gaussian exploration noise in the normalised box [-1, 1]²
-    sigma_min: float = 0.05
-    sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
-    warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: noisy μ or uniform (SB3's)
+    warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: the exploring policy or uniform (SB3's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
     crash: Literal["end", "refuse"] = "end"
@@ -89,11 +88,9 @@ class DDPGConfig:
             raise ParameterError(f"tau must be in (0, 1], got {self.tau!r}")
         for name in ("target_every", "update_every", "episodes", "group_size", "converge_window"):
             _positive_int(name, getattr(self, name))
-        for name in ("batch_size", "capacity", "learning_starts", "step_cap", "sigma_episodes"):
+        for name in ("batch_size", "capacity", "learning_starts", "step_cap"):
             if getattr(self, name) is not None:
                 _positive_int(name, getattr(self, name))
-        if not 0.0 <= self.sigma_min <= self.sigma_start:
-            raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
         if self.warmup not in ("policy", "uniform"):
             raise ParameterError(f"warmup must be 'policy' or 'uniform', got {self.warmup!r}")
         if self.crash not in ("end", "refuse"):
@@ -111,23 +108,13 @@ class DDPGConfig:
     def recurrent(self) -> bool:
         return self.lstm > 0
 
-    def resolved(self, world: World) -> "DDPGConfig":
+    def resolved(self, world: World) -> Self:
         """A copy with every ``None`` replaced by its world-derived default."""
         h, w = world.shape
         n = max(h, w)
         batch = self.batch_size or 2 * n
         return replace(self, batch_size=batch, capacity=self.capacity or n * 100_000,
-                       learning_starts=self.learning_starts or batch, step_cap=self.step_cap or 2 * (h + w),
-                       sigma_episodes=self.sigma_episodes or self.episodes)
-
-    def sigma(self, episodes_done: Any) -> Any:
-        """Exploration σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to
-        ``sigma_min`` over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
-        import numpy as np
-
-        n = self.sigma_episodes or self.episodes
-        frac = np.minimum(np.asarray(episodes_done, dtype=np.float64) / max(1, n - 1), 1.0)
-        return self.sigma_start + (self.sigma_min - self.sigma_start) * frac
+                       learning_starts=self.learning_starts or batch, step_cap=self.step_cap or 2 * (h + w))
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -136,11 +123,38 @@ class DDPGConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
+    def from_dict(cls, d: dict[str, Any]) -> Self:
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
-            raise ParameterError(f"unknown DDPG config keys: {', '.join(sorted(unknown))}")
+            raise ParameterError(f"unknown {cls.__name__} keys: {', '.join(sorted(unknown))}")
         return cls(**d)
+
+
+@dataclass(frozen=True)
+class DDPGConfig(ActorCriticConfig):
+    """Hyper-parameters of one DDPG agent: the shared ones and its Gaussian exploration noise."""
+
+    sigma_start: float = 1.0                     # Gaussian exploration noise in the normalised box [-1, 1]²
+    sigma_min: float = 0.05
+    sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sigma_episodes is not None:
+            _positive_int("sigma_episodes", self.sigma_episodes)
+        if not 0.0 <= self.sigma_min <= self.sigma_start:
+            raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
+
+    def resolved(self, world: World) -> "DDPGConfig":
+        """A copy with every ``None`` replaced by its world-derived default."""
+        return replace(super().resolved(world), sigma_episodes=self.sigma_episodes or self.episodes)
+
+    def sigma(self, episodes_done: Any) -> Any:
+        """Exploration σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to
+        ``sigma_min`` over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
+        n = self.sigma_episodes or self.episodes
+        frac = np.minimum(np.asarray(episodes_done, dtype=np.float64) / max(1, n - 1), 1.0)
+        return self.sigma_start + (self.sigma_min - self.sigma_start) * frac
 
 
 #: The named presets: config keys -> values over the defaults (docs/ddpg.md, "Presets").
@@ -153,8 +167,14 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+def named_preset(cls: type[ActorCriticConfig], presets: dict[str, dict[str, Any]], algo: str, name: str,
+                 **overrides: Any) -> Any:
+    """``cls`` of the preset ``name`` of ``presets`` with ``overrides`` on top; an unknown name is a ParameterError."""
+    if name not in presets:
+        raise ParameterError(f"unknown {algo} preset {name!r}; known: {', '.join(presets)}")
+    return cls(**{**presets[name], **overrides})
+
+
 def preset(name: str, **overrides: Any) -> DDPGConfig:
-    """The named preset with ``overrides`` on top; an unknown name is a ParameterError."""
-    if name not in PRESETS:
-        raise ParameterError(f"unknown DDPG preset {name!r}; known: {', '.join(PRESETS)}")
-    return DDPGConfig(**{**PRESETS[name], **overrides})
+    """The named DDPG preset with ``overrides`` on top; an unknown name is a ParameterError."""
+    return named_preset(DDPGConfig, PRESETS, "DDPG", name, **overrides)

@@ -1,4 +1,5 @@
-"""The DDPG losses of M agents on their sequence batches (Algorithm 3 with its misprints corrected).
+"""The actor-critic losses of M agents on their sequence batches: DDPG's (Algorithm 3 with its
+misprints corrected) and, with a stochastic ``policy`` and its noise, FRSVG's (:mod:`learned.frsvg.losses`).
 
 Per agent, over its B sequences of T steps (``train`` the loss mask; docs/ddpg.md):
 
@@ -14,6 +15,9 @@ Both losses come from one forward pass before either network steps (the critic's
 shared); the gradients of their sum are each network's own, since the actor loss sees the critic
 through detached parameters and the critic loss sees no online actor.
 
+With a stochastic policy a = π(h, ν) (FRSVG, RSVG(0)) the target reads π'(h_{t+1}, ν'_{t+1}) and
+the actor loss Q(h_t, π(h_t, ν_t)), each with its own given noise; DDPG's policy ignores the noise.
+
 Window BPTT: the sequence starts from the stored state; the first ``split`` steps (the burn-in)
 are run, then the state is detached (no gradient flows from the trained steps into the burn-in,
 as in R2D2) and the rest is run.
@@ -26,37 +30,64 @@ import torch
 
 from .nets import Net, NetShape, State, actor, critic_head, critic_history
 
+#: An actor over sequences: (net, shape, obs (M, B, T, d), first state, noise (M, B, T, 2) or None)
+#: → (actions in [-1, 1]² (M, B, T, 2), last state).
+Policy = Callable[[Net, NetShape, torch.Tensor, "State | None", "torch.Tensor | None"],
+                  tuple[torch.Tensor, "State | None"]]
+
+
+def deterministic(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None,
+                  noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
+    """DDPG's μ(h): the actor's deterministic action (``noise`` unused)."""
+    return actor(net, shape, obs, state)
+
+
+def _cut(x: torch.Tensor | None, lo: int, hi: int | None) -> torch.Tensor | None:
+    return None if x is None else x[:, :, lo:hi]
+
 
 def unroll(fn: Callable[..., tuple[torch.Tensor, State | None]], obs: torch.Tensor, state: State | None,
-           split: int) -> torch.Tensor:
-    """``fn(obs, state)`` over the time axis, the state detached after the first ``split`` steps."""
+           split: int, noise: torch.Tensor | None = None) -> torch.Tensor:
+    """``fn(obs, state, noise)`` over the time axis, the state detached after the first ``split`` steps."""
     if split <= 0 or split >= obs.shape[2]:
-        return fn(obs, state)[0]
-    first, s = fn(obs[:, :, :split], state)
+        return fn(obs, state, noise)[0]
+    first, s = fn(obs[:, :, :split], state, _cut(noise, 0, split))
     s = None if s is None else (s[0].detach(), s[1].detach())
-    return torch.cat([first, fn(obs[:, :, split:], s)[0]], dim=2)
+    return torch.cat([first, fn(obs[:, :, split:], s, _cut(noise, split, None))[0]], dim=2)
+
+
+def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net,
+                        shape: NetShape, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor,
+                        train: torch.Tensor, gamma: float, states: tuple[State | None, State | None] = (None, None),
+                        split: int = 0, policy: Policy = deterministic,
+                        noise: tuple[torch.Tensor | None, torch.Tensor | None] = (None, None)
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-agent (critic loss, actor loss), each (M,). obs (M, B, T + 1, d); act (M, B, T, 2);
+    rew, term, train (M, B, T) float; ``states``: the actor's and critic's first states (None: zero);
+    ``noise``: the target policy's (M, B, T + 1, 2) and the online policy's (M, B, T, 2) (module docstring)."""
+    a_state, c_state = states
+    t = act.shape[2]
+    with torch.no_grad():
+        a_next = unroll(lambda o, s, n: policy(target_actor, shape, o, s, n), obs, a_state, 0, noise[0])
+        z_t = unroll(lambda o, s, n: critic_history(target_critic, shape, o, s), obs, c_state, 0)
+        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[:, :, 1:])
+        y = rew + gamma * (1.0 - term) * q_next
+    o = obs[:, :, :t]
+    z = unroll(lambda x, s, n: critic_history(online_critic, shape, x, s), o, c_state, split)
+    a_pi = unroll(lambda x, s, n: policy(online_actor, shape, x, s, n), o, a_state, split, noise[1])
+    n = train.sum(dim=(1, 2)).clamp(min=1.0)
+    q = critic_head(online_critic, shape, z, act)
+    critic_loss = (train * (q - y) ** 2).sum(dim=(1, 2)) / n
+    frozen = {k: v.detach() for k, v in online_critic.items()}
+    q_pi = critic_head(frozen, shape, z.detach(), a_pi)
+    actor_loss = -(train * q_pi).sum(dim=(1, 2)) / n
+    return critic_loss, actor_loss
 
 
 def ddpg_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net, shape: NetShape,
                 obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor,
                 gamma: float, states: tuple[State | None, State | None] = (None, None), split: int = 0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-agent (critic loss, actor loss), each (M,). obs (M, B, T + 1, d); act (M, B, T, 2);
-    rew, term, train (M, B, T) float; ``states``: the actor's and critic's first states (None: zero)."""
-    a_state, c_state = states
-    t = act.shape[2]
-    with torch.no_grad():
-        mu_t = unroll(lambda o, s: actor(target_actor, shape, o, s), obs, a_state, 0)
-        z_t = unroll(lambda o, s: critic_history(target_critic, shape, o, s), obs, c_state, 0)
-        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], mu_t[:, :, 1:])
-        y = rew + gamma * (1.0 - term) * q_next
-    o = obs[:, :, :t]
-    z = unroll(lambda x, s: critic_history(online_critic, shape, x, s), o, c_state, split)
-    mu = unroll(lambda x, s: actor(online_actor, shape, x, s), o, a_state, split)
-    n = train.sum(dim=(1, 2)).clamp(min=1.0)
-    q = critic_head(online_critic, shape, z, act)
-    critic_loss = (train * (q - y) ** 2).sum(dim=(1, 2)) / n
-    frozen = {k: v.detach() for k, v in online_critic.items()}
-    q_mu = critic_head(frozen, shape, z.detach(), mu)
-    actor_loss = -(train * q_mu).sum(dim=(1, 2)) / n
-    return critic_loss, actor_loss
+    """DDPG's per-agent (critic loss, actor loss): :func:`actor_critic_losses` with μ(h)."""
+    return actor_critic_losses(online_actor, online_critic, target_actor, target_critic, shape, obs, act, rew, term,
+                               train, gamma, states, split)

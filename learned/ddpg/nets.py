@@ -43,6 +43,7 @@ class NetShape:
     lstm: int
     critic_pre: tuple[int, ...]
     critic_hidden: tuple[int, ...]
+    actor_out: int = ACTION_DIM     # the actor's output width: μ (DDPG) or μ and log σ (FRSVG, 2 × 2)
 
     def actor_layers(self) -> list[tuple[str, int, int]]:
         """(name, in, out) of the actor's parameters, in initialisation order."""
@@ -53,7 +54,7 @@ class NetShape:
         if self.lstm:
             out.append(("lstm", w, self.lstm))
             w = self.lstm
-        out.append(("out", w, ACTION_DIM))
+        out.append(("out", w, self.actor_out))
         return out
 
     def critic_layers(self) -> list[tuple[str, int, int]]:
@@ -210,14 +211,22 @@ def _seq(net: Net, name: str, x: torch.Tensor) -> torch.Tensor:
     return _linear(net, name, x.reshape(m, b * t, d)).reshape(m, b, t, -1)
 
 
-def actor(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None = None) -> tuple[torch.Tensor, State | None]:
-    """μ over observation sequences obs (M, B, T, obs_dim) → actions in [-1, 1]² (M, B, T, 2) and
-    the final LSTM state (None in feed-forward mode)."""
+def actor_raw(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None = None
+              ) -> tuple[torch.Tensor, State | None]:
+    """The actor's output layer before any squashing over observation sequences obs (M, B, T, obs_dim)
+    → (M, B, T, actor_out), and the final LSTM state (None in feed-forward mode)."""
     m, b, t, d = obs.shape
     x = _mlp(net, "fc", len(shape.actor_hidden), obs.reshape(m, b * t, d)).reshape(m, b, t, -1)
     if shape.lstm:
         x, state = lstm(net, x, state if state is not None else zero_state(m, b, shape.lstm))
-    return torch.tanh(_seq(net, "out", x)), state
+    return _seq(net, "out", x), state
+
+
+def actor(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None = None) -> tuple[torch.Tensor, State | None]:
+    """The deterministic action tanh(μ) in [-1, 1]² (M, B, T, 2) and the final LSTM state: DDPG's
+    μ(h), and FRSVG's mean action (its first two outputs are μ, the others log σ)."""
+    raw, state = actor_raw(net, shape, obs, state)
+    return torch.tanh(raw[..., :ACTION_DIM]), state
 
 
 def critic_history(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None = None

@@ -43,13 +43,19 @@ class RefActor(nn.Module):
         self.lstm = _lstm(net, k) if shape.lstm else None
         self.out = _linear(net, "out", k)
 
-    def forward(self, obs: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:  # obs (B, T, d)
+    def raw(self, obs: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:  # obs (B, T, d)
+        """The output layer before squashing (FRSVG's μ and raw log σ)."""
         x = obs
         for f in self.fc:
             x = torch.relu(f(x))
         if self.lstm is not None:
             x, state = self.lstm(x, state)
-        return torch.tanh(self.out(x)), state
+        return self.out(x), state
+
+    def forward(self, obs: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:
+        """The deterministic action tanh(μ) (DDPG's μ(h); FRSVG's mean action)."""
+        out, state = self.raw(obs, state)
+        return torch.tanh(out[..., :2]), state
 
 
 class RefCritic(nn.Module):

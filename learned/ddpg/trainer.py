@@ -1,4 +1,5 @@
-"""Train M independent (recurrent) DDPG agents at once on one continuous world.
+"""Train M independent (recurrent) actor-critic agents at once on one continuous world: DDPG, and
+FRSVG (:mod:`learned.frsvg`) through the same loop, replay and update with its own :class:`Algorithm`.
 
 Agents are split into groups of ``group_size`` (consecutive seeds); each group stacks its agents'
 actor, critic, target networks, Adam state (elementwise) and replay rows, so its working set stays
@@ -10,19 +11,22 @@ of the stacked kernels (docs/ddpg.md gives the measured size).
 
 Per lockstep step, for every agent still training:
 
-1. the actor's action μ(h_t) on its observation and recurrent state, plus Gaussian noise σ·z in
-   the normalised box (clipped to [-1, 1]²), mapped to [v, ϑ] (:func:`learned.ddpg.nets.to_env_action`);
-   with ``warmup = uniform``, before learning starts, a uniform point of the box instead (SB3's warm-up);
+1. the actor's exploring action on its observation and recurrent state (:meth:`Algorithm.explore`;
+   DDPG: μ(h_t) plus Gaussian noise σ·z in the normalised box, clipped to [-1, 1]²), mapped to [v, ϑ]
+   (:func:`learned.ddpg.nets.to_env_action`); with ``warmup = uniform``, before learning starts, a
+   uniform point of the box instead (SB3's warm-up);
 2. the env step; the transition stored in the agent's sequence replay (with the recurrent states
    the agent entered o_t with, in window mode); the actor's state reset where the episode ended;
 3. once ``learning_starts`` lockstep steps are done (every agent has stored at least as many
    transitions; counting steps, not an agent's slots, keeps the start the same for every batch), on every ``update_every``-th step (the same steps
    for every agent), one update of the agent's group on ``batch_size`` sequences
-   (:func:`learned.ddpg.losses.ddpg_losses`), one Adam step for actor and critic, and every
+   (:func:`learned.ddpg.losses.actor_critic_losses` with the algorithm's policy and noise), one
+   Adam step for actor and critic, and every
    ``target_every`` updates the soft target update with τ.
 
 An agent that has finished its episodes leaves its group (its weights are recorded, its group's
 stacked tensors rebuilt without it); the env keeps stepping it with v = 0, which nothing reads.
+The curves' ``epsilon`` is the exploration scale of each episode's first step (DDPG: its σ).
 """
 from __future__ import annotations
 
@@ -43,22 +47,23 @@ from learned.gridenv import RolloutResult, reward_config_dict
 from learned.lockstep import EpisodeCurves, LockstepTrainer, Progress, TrainResult, check_gamma
 from learned.metrics import episodes_to_converge
 from learned.rewards import RewardConfig
-from learned.rng import EXPLORE, INIT, SAMPLE, AgentStreams, stream_key
+from learned.rng import EXPLORE, INIT, NOISE, SAMPLE, AgentStreams, stream_key
 from learned.uavenv import UAVConfig
 
-from .config import DDPGConfig
-from .losses import ddpg_losses
-from .nets import Net, NetShape, actor, critic_history, init_nets, select, soft_update, to_env_action, zero_state
+from .config import ActorCriticConfig, DDPGConfig
+from .losses import Policy, actor_critic_losses, deterministic
+from .nets import (ACTION_DIM, Net, NetShape, actor, actor_raw, critic_history, init_nets, select, soft_update,
+                   to_env_action, zero_state)
 from .replay import SequenceReplay
 
 
-def uav_config(cfg: DDPGConfig, reward: RewardConfig) -> UAVConfig:
-    """The continuous world's settings a DDPG config trains in."""
+def uav_config(cfg: ActorCriticConfig, reward: RewardConfig) -> UAVConfig:
+    """The continuous world's settings an actor-critic config trains in."""
     return UAVConfig(step_cap=cfg.step_cap, crash=cfg.crash, map=cfg.map, reward=reward)
 
 
-def net_shape(cfg: DDPGConfig, obs_dim: int) -> NetShape:
-    return NetShape(obs_dim, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden)
+def net_shape(cfg: ActorCriticConfig, obs_dim: int, actor_out: int = ACTION_DIM) -> NetShape:
+    return NetShape(obs_dim, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden, actor_out)
 
 
 def init_seeds(seeds: Sequence[int]) -> tuple[list[int], list[int]]:
@@ -75,7 +80,52 @@ def gaussian(streams: AgentStreams) -> np.ndarray:
     return np.stack([r * np.cos(2 * np.pi * u[:, 1]), r * np.sin(2 * np.pi * u[:, 1])], axis=1)
 
 
-def make_optimizer(actor_net: Net, critic_net: Net, cfg: DDPGConfig) -> torch.optim.Optimizer:
+def normals(streams: AgentStreams, shape: tuple[int, ...]) -> torch.Tensor:
+    """(M, *shape) float32 standard normal draws from each agent's stream (Box–Muller on pairs of
+    uniforms; the shape's element count must be even)."""
+    n = int(np.prod(shape))
+    u = streams.uniform(n)
+    r = np.sqrt(-2.0 * np.log1p(-u[:, : n // 2]))
+    ang = 2 * np.pi * u[:, n // 2:]
+    z = np.concatenate([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    return torch.from_numpy(z.astype(np.float32).reshape((-1,) + tuple(shape)))
+
+
+class Algorithm:
+    """What one actor-critic algorithm of the shared trainer decides: the actor's output width, the
+    exploring action, the policy the losses use and that policy's noise. This one is DDPG:
+    μ(h) plus the decaying Gaussian σ of :meth:`DDPGConfig.sigma`, no noise in the update."""
+
+    name = "ddpg"
+    config_class: type[ActorCriticConfig] = DDPGConfig
+    actor_out = ACTION_DIM
+
+    def __init__(self, cfg: Any) -> None:
+        self.cfg = cfg
+
+    def scale(self, raw: torch.Tensor, episodes_done: np.ndarray) -> np.ndarray:
+        """The exploration scale (G,) of a step from the actor's raw outputs (G, actor_out) and the
+        agents' finished episodes (DDPG: σ of its schedule)."""
+        return self.cfg.sigma(episodes_done)
+
+    def explore(self, raw: torch.Tensor, scale: np.ndarray, streams: AgentStreams) -> np.ndarray:
+        """Exploring actions (G, 2) in [-1, 1]² (float32) from the raw outputs and :meth:`scale`."""
+        mu = torch.tanh(raw[:, :ACTION_DIM]).numpy().astype(np.float64)
+        noisy = mu + scale[:, None] * gaussian(streams)
+        return np.clip(noisy, -1.0, 1.0).astype(np.float32)
+
+    @property
+    def policy(self) -> Policy:
+        return deterministic
+
+    def noise(self, streams: AgentStreams, batch: int, steps: int, t: int
+              ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """The target's and the online policy's noise of an update on ``batch`` sequences of ``t``
+        trained steps out of at most ``steps`` (DDPG: none)."""
+        return None, None
+
+
+def make_optimizer(actor_net: Net, critic_net: Net, cfg: ActorCriticConfig) -> torch.optim.Optimizer:
     """Adam over the stacked tensors (elementwise: each agent's step depends on its own moments)."""
     return torch.optim.Adam([{"params": list(actor_net.values()), "lr": cfg.lr_actor},
                              {"params": list(critic_net.values()), "lr": cfg.lr_critic}], fused=True)
@@ -84,8 +134,9 @@ def make_optimizer(actor_net: Net, critic_net: Net, cfg: DDPGConfig) -> torch.op
 class AgentGroup:
     """A stack of agents trained together: networks, targets, Adam, replay, streams, acting state."""
 
-    def __init__(self, cfg: DDPGConfig, shape: NetShape, seeds: Sequence[int], ids: np.ndarray) -> None:
-        self.cfg, self.shape = cfg, shape
+    def __init__(self, algo: Algorithm, shape: NetShape, seeds: Sequence[int], ids: np.ndarray) -> None:
+        self.algo, self.cfg, self.shape = algo, algo.cfg, shape
+        cfg = self.cfg
         self.ids = np.asarray(ids)
         a_seeds, c_seeds = init_seeds(seeds)
         self.actor, self.critic = init_nets(shape, a_seeds, c_seeds)
@@ -97,7 +148,7 @@ class AgentGroup:
         window = cfg.recurrent and cfg.bptt == "window"
         self.replay = SequenceReplay(len(seeds), cfg.capacity, shape.obs_dim, cfg.lstm if window else 0)
         s = np.asarray(seeds, dtype=np.uint64)
-        self.explore, self.sample = AgentStreams(s, EXPLORE), AgentStreams(s, SAMPLE)
+        self.explore, self.sample, self.noise = AgentStreams(s, EXPLORE), AgentStreams(s, SAMPLE), AgentStreams(s, NOISE)
         self.updates = 0
         m = len(seeds)
         self.a_state = zero_state(m, 1, cfg.lstm) if cfg.recurrent else None
@@ -107,21 +158,22 @@ class AgentGroup:
     def size(self) -> int:
         return len(self.ids)
 
-    def act(self, obs: np.ndarray, sigma: np.ndarray, uniform: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """Noisy normalised actions (G, 2) on observations (G, d) (``uniform``: uniform in the box
-        instead, from the same stream), and the states entered with (G, 4, H) in window mode (else
-        None). Advances the acting states."""
+    def act(self, obs: np.ndarray, episodes_done: np.ndarray, uniform: bool = False
+            ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Exploring normalised actions (G, 2) on observations (G, d) (``uniform``: uniform in the box
+        instead, from the same stream), the states entered with (G, 4, H) in window mode (else
+        None) and the exploration scale (G,). Advances the acting states."""
         o = torch.from_numpy(obs)[:, None, None, :]
         stored = None
         with torch.no_grad():
             if self.c_state is not None:
                 stored = torch.cat([x[:, 0, None] for x in (*self.a_state, *self.c_state)], dim=1).numpy()
                 _, self.c_state = critic_history(self.critic, self.shape, o, self.c_state)
-            mu, self.a_state = actor(self.actor, self.shape, o, self.a_state)
+            raw, self.a_state = actor_raw(self.actor, self.shape, o, self.a_state)
+        scale = self.algo.scale(raw[:, 0, 0], episodes_done)
         if uniform:
-            return (2.0 * self.explore.uniform(2) - 1.0).astype(np.float32), stored
-        noisy = mu[:, 0, 0].numpy().astype(np.float64) + sigma[:, None] * gaussian(self.explore)
-        return np.clip(noisy, -1.0, 1.0).astype(np.float32), stored
+            return (2.0 * self.explore.uniform(2) - 1.0).astype(np.float32), stored, scale
+        return self.algo.explore(raw[:, 0, 0], scale, self.explore), stored, scale
 
     def reset_states(self, done: np.ndarray) -> None:
         """Zero the acting states of the rows where an episode ended."""
@@ -144,10 +196,11 @@ class AgentGroup:
             st = torch.from_numpy(b.state)
             states = ((st[:, :, 0].contiguous(), st[:, :, 1].contiguous()),
                       (st[:, :, 2].contiguous(), st[:, :, 3].contiguous()))
-        lc, la = ddpg_losses(self.actor, self.critic, self.actor_t, self.critic_t, self.shape,
-                             torch.from_numpy(b.obs), torch.from_numpy(b.act), torch.from_numpy(b.rew),
-                             torch.from_numpy(b.term), torch.from_numpy(b.train.astype(np.float32)), cfg.gamma,
-                             states, burn)
+        noise = self.algo.noise(self.noise, cfg.batch_size, length + burn, b.act.shape[2])
+        lc, la = actor_critic_losses(self.actor, self.critic, self.actor_t, self.critic_t, self.shape,
+                                     torch.from_numpy(b.obs), torch.from_numpy(b.act), torch.from_numpy(b.rew),
+                                     torch.from_numpy(b.term), torch.from_numpy(b.train.astype(np.float32)),
+                                     cfg.gamma, states, burn, self.algo.policy, noise)
         self.opt.zero_grad(set_to_none=True)
         (lc.sum() + la.sum()).backward()
         self.opt.step()
@@ -173,8 +226,8 @@ class AgentGroup:
         self.actor, self.critic, self.opt = new_a, new_c, new_opt
         self.actor_t, self.critic_t = select(self.actor_t, k), select(self.critic_t, k)
         self.replay.select(keep)
-        self.explore.select(keep)
-        self.sample.select(keep)
+        for streams in (self.explore, self.sample, self.noise):
+            streams.select(keep)
         if self.a_state is not None:
             self.a_state = tuple(x[k] for x in self.a_state)
         if self.c_state is not None:
@@ -182,15 +235,18 @@ class AgentGroup:
         self.ids = self.ids[keep]
 
 
-class BatchedDDPGTrainer:
-    """M agents, one per seed, in groups (module docstring)."""
+class BatchedActorCriticTrainer:
+    """M agents of one actor-critic algorithm (``algorithm``), one per seed, in groups (module docstring)."""
 
-    def __init__(self, world: World | str, config: DDPGConfig, seeds: Sequence[int],
+    algorithm: type[Algorithm] = Algorithm
+
+    def __init__(self, world: World | str, config: ActorCriticConfig, seeds: Sequence[int],
                  reward_config: RewardConfig | None = None) -> None:
         if len(seeds) < 1:
             raise ParameterError("need at least one agent seed")
-        if not isinstance(config, DDPGConfig):
-            raise ParameterError(f"config must be a DDPGConfig, got {type(config).__name__}")
+        want = self.algorithm.config_class
+        if not isinstance(config, want):
+            raise ParameterError(f"config must be a {want.__name__}, got {type(config).__name__}")
         self.reward_config = reward_config or RewardConfig(gamma=config.gamma)
         check_gamma(self.reward_config, config.gamma)
         self.seeds = [int(s) for s in seeds]
@@ -198,9 +254,10 @@ class BatchedDDPGTrainer:
         self.env = BatchedUAVEnv(world, self.m, uav_config(config, self.reward_config), seeds=self.seeds)
         self.world = self.env.world
         self.cfg = replace(config.resolved(self.world), step_cap=self.env.core.step_cap)
-        self.shape = net_shape(self.cfg, self.env.obs_dim)
+        self.algo = self.algorithm(self.cfg)
+        self.shape = net_shape(self.cfg, self.env.obs_dim, self.algo.actor_out)
         g = self.cfg.group_size
-        self.groups = [AgentGroup(self.cfg, self.shape, self.seeds[i:i + g], np.arange(i, min(i + g, self.m)))
+        self.groups = [AgentGroup(self.algo, self.shape, self.seeds[i:i + g], np.arange(i, min(i + g, self.m)))
                        for i in range(0, self.m, g)]
         self.final_actor: dict[str, torch.Tensor] = {}
 
@@ -227,6 +284,8 @@ class BatchedDDPGTrainer:
         curves = EpisodeCurves(M, E)
         done_eps = np.zeros(M, dtype=np.int64)
         ep_crash = np.zeros(M, dtype=bool)
+        ep_scale = np.zeros(M)                 # exploration scale of each episode's first step
+        fresh = np.ones(M, dtype=bool)         # the next step is an episode's first
         losses: list[np.ndarray] = []
         obs = self.env.reset()
         env_steps = agent_steps = 0
@@ -235,13 +294,15 @@ class BatchedDDPGTrainer:
         while self.groups and (max_env_steps is None or env_steps < max_env_steps):
             actions = np.zeros((M, 2))
             norm: list[tuple[np.ndarray, np.ndarray | None]] = []
-            sigma = cfg.sigma(done_eps)
             uniform = cfg.warmup == "uniform" and env_steps < cfg.learning_starts
             for g in self.groups:
-                a, stored = g.act(obs[g.ids], sigma[g.ids], uniform)
+                a, stored, scale = g.act(obs[g.ids], done_eps[g.ids], uniform)
                 norm.append((a, stored))
                 actions[g.ids] = to_env_action(a, v_max)
+                new = fresh[g.ids]
+                ep_scale[g.ids[new]] = scale[new]
             st = self.env.step(actions)
+            fresh = st.done.copy()
             env_steps += 1
             active = np.zeros(M, dtype=bool)
             for g in self.groups:
@@ -251,7 +312,7 @@ class BatchedDDPGTrainer:
             fin = st.done & active
             if fin.any():
                 k = np.flatnonzero(fin)
-                curves.record(st, fin, k, done_eps[fin], ep_crash, sigma)
+                curves.record(st, fin, k, done_eps[fin], ep_crash, ep_scale)
                 done_eps[fin] += 1
             ep_crash[st.done] = False
             learn = (env_steps - 1) % cfg.update_every == 0
@@ -292,8 +353,14 @@ class BatchedDDPGTrainer:
     _snapshot = LockstepTrainer._snapshot
 
 
+class BatchedDDPGTrainer(BatchedActorCriticTrainer):
+    """M (recurrent) DDPG agents (:class:`Algorithm`)."""
+
+    algorithm = Algorithm
+
+
 class DDPGPolicy:
-    """One trained agent's deterministic actor as an ``obs -> [v, ϑ]`` callable with a recurrent
+    """One trained agent's deterministic actor (FRSVG's: its mean action tanh(μ)) as an ``obs -> [v, ϑ]`` callable with a recurrent
     state; :meth:`reset` starts a new episode (:class:`learned.uav_planner.ContinuousAgentPlanner` calls it)."""
 
     def __init__(self, net: Net, shape: NetShape, v_max: float) -> None:

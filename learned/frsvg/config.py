@@ -1,0 +1,61 @@
+"""Configuration of the batched FRSVG agents: the shared actor-critic settings and the stochastic
+policy's σ bounds.
+
+The paper gives FRSVG the same networks (Fig. 9) and hyper-parameters (Table 5) as DDPG, so both
+presets start from DDPG's (:data:`learned.ddpg.PRESETS`, read as in docs/ddpg.md) and change what
+FRSVG is named after (docs/frsvg.md):
+
+* "fast", read as Fast-RDPG does (Wang et al. 2019: online updates inside the episode): an update
+  every ``update_every`` = k steps on sequence windows started from the stored recurrent state
+  (``bptt = window``) — the ``paper`` preset updates every step (k = 1) on windows of 20 after a
+  burn-in of 10, the ``cpu`` preset keeps DDPG's cpu sizes (k = 4, windows of 8 after 4);
+* Table 5's "σ 1.0 → 0.05", read for a policy whose σ(h) is learned: σ starts at 1.0
+  (``log_std_init = 0``, the log-σ outputs' offset) and is clamped to [0.05, 2.0]
+  (``log_std_min = ln 0.05``, ``log_std_max = ln 2``); no entropy bonus (RSVG(0) has none), so the
+  floor is what keeps some exploration once the value gradient has shrunk σ.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from worldgen.errors import ParameterError
+
+from learned.ddpg.config import PRESETS as DDPG_PRESETS
+from learned.ddpg.config import BPTT, ActorCriticConfig, named_preset
+
+
+@dataclass(frozen=True)
+class FRSVGConfig(ActorCriticConfig):
+    """Hyper-parameters of one FRSVG agent: the shared ones (:class:`learned.ddpg.config.ActorCriticConfig`)
+    and the bounds of its policy's log σ (pre-squash, per action component)."""
+
+    bptt: BPTT = "window"                 # "fast": windows from the stored state (module docstring)
+    log_std_init: float = 0.0             # offset of the log-σ outputs: σ ≈ 1 at initialisation
+    log_std_min: float = math.log(0.05)   # σ ≥ 0.05 (Table 5's σ_min, as read here)
+    log_std_max: float = math.log(2.0)    # σ ≤ 2
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("log_std_init", "log_std_min", "log_std_max"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(f"{name} must be a finite number, got {v!r}")
+        if not self.log_std_min < self.log_std_max:
+            raise ParameterError(f"need log_std_min < log_std_max, got {self.log_std_min}, {self.log_std_max}")
+        if not self.log_std_min <= self.log_std_init <= self.log_std_max:
+            raise ParameterError(f"log_std_init {self.log_std_init} must lie in [log_std_min, log_std_max] = "
+                                 f"[{self.log_std_min}, {self.log_std_max}]")
+
+
+#: The named presets: config keys -> values over the defaults (module docstring, docs/frsvg.md).
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {**DDPG_PRESETS["paper"], "bptt": "window", "window": 20, "burn_in": 10, "update_every": 1},
+    "cpu": {**DDPG_PRESETS["cpu"]},
+}
+
+
+def preset(name: str, **overrides: Any) -> FRSVGConfig:
+    """The named FRSVG preset with ``overrides`` on top; an unknown name is a ParameterError."""
+    return named_preset(FRSVGConfig, PRESETS, "FRSVG", name, **overrides)

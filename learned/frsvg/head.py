@@ -1,0 +1,47 @@
+"""FRSVG's stochastic policy head: a = tanh(μ(h) + σ(h)·ν), ν ~ N(0, I) (RSVG(0)'s reparameterisation).
+
+The actor is DDPG's network (:mod:`learned.ddpg.nets`) with four outputs instead of two: μ (the
+first two, so :func:`learned.ddpg.nets.actor` is the mean action tanh(μ), used for the
+deterministic evaluation rollouts) and the raw log σ (the last two). log σ = clamp(raw +
+``log_std_init``, ``log_std_min``, ``log_std_max``) (SB3's SAC clamps the same way); the noise is
+added before the squash, so the action stays in the box [-1, 1]² and its gradient with respect to
+μ and σ is tanh's (the reparameterisation trick: ∂a/∂θ = (1 − a²)(∂μ/∂θ + ν ∂σ/∂θ)).
+"""
+from __future__ import annotations
+
+import torch
+
+from learned.ddpg.nets import ACTION_DIM, Net, NetShape, State, actor_raw
+
+from .config import FRSVGConfig
+
+#: The actor's outputs: μ and log σ for each of the two action components.
+ACTOR_OUT = 2 * ACTION_DIM
+
+
+def mean_and_log_std(raw: torch.Tensor, cfg: FRSVGConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """(μ, log σ) of the raw actor outputs (…, 4), log σ clamped to the config's bounds."""
+    mu = raw[..., :ACTION_DIM]
+    log_std = torch.clamp(raw[..., ACTION_DIM:] + cfg.log_std_init, cfg.log_std_min, cfg.log_std_max)
+    return mu, log_std
+
+
+def squash(mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    """a = tanh(μ + σ ν)."""
+    return torch.tanh(mu + log_std.exp() * noise)
+
+
+class StochasticPolicy:
+    """The reparameterised policy π(h, ν) over sequences (the losses' ``policy``, :data:`learned.ddpg.losses.Policy`)."""
+
+    def __init__(self, cfg: FRSVGConfig) -> None:
+        self.cfg = cfg
+
+    def __call__(self, net: Net, shape: NetShape, obs: torch.Tensor, state: State | None,
+                 noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
+        """Actions (M, B, T, 2) in [-1, 1]² of observation sequences (M, B, T, d) with noise (M, B, T, 2)."""
+        if noise is None:
+            raise ValueError("the stochastic policy needs its noise ν")
+        raw, state = actor_raw(net, shape, obs, state)
+        mu, log_std = mean_and_log_std(raw, self.cfg)
+        return squash(mu, log_std, noise), state

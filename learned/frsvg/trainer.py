@@ -1,0 +1,69 @@
+"""Train M independent FRSVG agents at once: the shared actor-critic trainer of
+:mod:`learned.ddpg.trainer` (its loop, sequence replay, groups, per-agent streams) with FRSVG's
+:class:`FRSVGAlgorithm`.
+
+What FRSVG changes (docs/frsvg.md): the actor has four outputs (μ and log σ); the exploring action
+is a sample of the policy itself, a = tanh(μ + σ ν) with ν from the agent's EXPLORE stream (no
+added noise, no σ schedule); each update draws fresh noise for the target policy (ν', over the
+T + 1 observations) and for the online policy (ν, over the T trained steps) from the agent's NOISE
+stream — always as many draws as the longest possible sequence, so an agent's noise does not
+depend on the length its batch-mates' episodes trim a mini-batch to. The curves' ``epsilon`` is
+the policy's σ (mean of its two components) at each episode's first observation.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from worldgen.world import World
+
+from learned.ddpg.losses import Policy
+from learned.ddpg.trainer import Algorithm, BatchedActorCriticTrainer, gaussian, normals
+from learned.lockstep import Progress, TrainResult
+from learned.rewards import RewardConfig
+from learned.rng import AgentStreams
+
+from .config import FRSVGConfig
+from .head import ACTOR_OUT, StochasticPolicy, mean_and_log_std
+
+
+class FRSVGAlgorithm(Algorithm):
+    """RSVG(0)'s pieces for the shared trainer (module docstring)."""
+
+    name = "frsvg"
+    config_class = FRSVGConfig
+    actor_out = ACTOR_OUT
+
+    def scale(self, raw: torch.Tensor, episodes_done: np.ndarray) -> np.ndarray:
+        """The policy's σ at this step (mean of the two components), per agent."""
+        return mean_and_log_std(raw, self.cfg)[1].exp().mean(dim=-1).numpy().astype(np.float64)
+
+    def explore(self, raw: torch.Tensor, scale: np.ndarray, streams: AgentStreams) -> np.ndarray:
+        """A sample of the policy, a = tanh(μ + σ ν), ν from the agents' EXPLORE stream."""
+        mu, log_std = (x.numpy().astype(np.float64) for x in mean_and_log_std(raw, self.cfg))
+        return np.tanh(mu + np.exp(log_std) * gaussian(streams)).astype(np.float32)
+
+    @property
+    def policy(self) -> Policy:
+        return StochasticPolicy(self.cfg)
+
+    def noise(self, streams: AgentStreams, batch: int, steps: int, t: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Fresh ν' (M, B, t + 1, 2) and ν (M, B, t, 2), drawn for ``steps`` and cut to ``t``."""
+        nxt = normals(streams, (batch, steps + 1, 2))
+        now = normals(streams, (batch, steps, 2))
+        return nxt[:, :, : t + 1].contiguous(), now[:, :, :t].contiguous()
+
+
+class BatchedFRSVGTrainer(BatchedActorCriticTrainer):
+    """M FRSVG agents, one per seed, in groups (:class:`learned.ddpg.trainer.BatchedActorCriticTrainer`)."""
+
+    algorithm = FRSVGAlgorithm
+
+
+def train_frsvg(world: World | str, config: FRSVGConfig, seeds: Sequence[int],
+                reward_config: RewardConfig | None = None,
+                progress: Callable[[Progress], None] | None = None, **run: Any) -> TrainResult:
+    """Train one FRSVG agent per seed with the batched trainer."""
+    return BatchedFRSVGTrainer(world, config, seeds, reward_config).run(progress, **run)
