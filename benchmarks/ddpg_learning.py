@@ -1,7 +1,8 @@
-"""DDPG learning proof and cell timing: M agents of a preset on one world and reward; prints progress,
-the greedy outcomes, how often training reached the goal, and the wall time.
+"""DDPG / FRSVG learning proof and cell timing: M agents of a preset on one world and reward; prints
+progress, the greedy outcomes, how often training reached the goal, and the wall time.
 
     python benchmarks/ddpg_learning.py --reward potential --agents 20 [--world trap:size=12,traps=0,walls=0]
+    python benchmarks/ddpg_learning.py --agent frsvg --reward traditional --agents 20
     python benchmarks/ddpg_learning.py --reward potential --rs soft --world env1 --agents 100 --steps 1500
 
 ``--steps N`` stops after N lockstep steps and prints the time per lockstep step while learning
@@ -16,12 +17,16 @@ import resource
 import numpy as np
 import torch
 
-from learned.ddpg import BatchedDDPGTrainer, preset
+from learned import ddpg, frsvg
 from learned.rewards import RewardConfig
+
+#: --agent -> (its presets, its batched trainer).
+AGENTS = {"ddpg": (ddpg.preset, ddpg.BatchedDDPGTrainer), "frsvg": (frsvg.preset, frsvg.BatchedFRSVGTrainer)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agent", choices=sorted(AGENTS), default="ddpg")
     ap.add_argument("--world", default="trap:size=12,traps=0,walls=0")
     ap.add_argument("--reward", choices=("traditional", "potential"), default="potential",
                     help="traditional, or cumulative under the potential reading with goal_phi = map")
@@ -35,6 +40,7 @@ def main() -> None:
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
     rc = (RewardConfig(model="traditional", rs=a.rs) if a.reward == "traditional"
           else RewardConfig(model="cumulative", reading="potential", goal_phi="map", rs=a.rs))
+    preset, trainer = AGENTS[a.agent]
     cfg = preset(a.preset, **over)
     marks: dict[int, float] = {}
 
@@ -43,9 +49,9 @@ def main() -> None:
         print(f"t={p.elapsed_s:.0f}s steps={p.env_steps} episodes={p.episodes_done.mean():.0f} "
               f"success={p.recent_success:.2f}", flush=True)
 
-    res = BatchedDDPGTrainer(a.world, cfg, list(range(a.agents)), rc).run(progress, 500, a.steps)
+    res = trainer(a.world, cfg, list(range(a.agents)), rc).run(progress, 500, a.steps)
     s = res.success
-    print(f"{a.world} {a.reward} rs={a.rs} {a.agents} agents {a.preset} {over}: greedy {res.outcome_counts()}; "
+    print(f"{a.agent} {a.world} {a.reward} rs={a.rs} {a.agents} agents {a.preset} {over}: greedy {res.outcome_counts()}; "
           f"training episodes at the goal {int(s.sum())} / {int((res.steps > 0).sum())}; agents that ever reached "
           f"{int(s.any(1).sum())}; lockstep steps {res.env_steps}; wall {res.wall_s:.0f} s")
     late = [k for k in sorted(marks) if k > cfg.resolved(res.world).learning_starts]
@@ -53,6 +59,8 @@ def main() -> None:
         per = (marks[late[-1]] - marks[late[0]]) / (late[-1] - late[0])
         print(f"{per * 1e3:.1f} ms per lockstep step while learning; mean episode length "
               f"{np.mean(res.steps[res.steps > 0]):.1f}")
+    print(f"exploration scale (σ) of the first / last episodes: {np.nanmean(res.epsilon[:, 0]):.3f} / "
+          f"{np.nanmean(res.epsilon[:, -1]):.3f}; training success of the last 50 episodes {s[:, -50:].mean():.2f}")
     print(f"peak resident memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 

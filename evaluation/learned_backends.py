@@ -3,7 +3,8 @@
 ``dqn`` and ``ddqn``: the batched many-agent trainer of :mod:`learned.dqn`; ``qlearning``: the
 batched tabular Q-learner of :mod:`learned.tabular` (same MDP and exploration, no network: the
 control for the DQN results); ``ddpg``: the batched (recurrent) DDPG of :mod:`learned.ddpg` on the
-continuous POMDP world (:class:`DDPGBackend`). An entry's ``config`` table mixes two kinds of keys, told apart by name:
+continuous POMDP world (:class:`DDPGBackend`); ``frsvg``: the batched FRSVG of :mod:`learned.frsvg`
+on the same world (:class:`FRSVGBackend`). An entry's ``config`` table mixes two kinds of keys, told apart by name:
 
 - reward-model keys, the fields of :class:`learned.rewards.RewardConfig` (``model`` — also
   spelled ``reward`` — ``reading``, ``rs``, ``rs_reading``, ``r_reach``, ``r_crash``, ``C``,
@@ -225,20 +226,24 @@ class DDPGBackend(GridAgentBackend):
     ``cpu``). Each trained agent's deterministic rollout goes through
     :class:`learned.uav_planner.ContinuousAgentPlanner` (its positions the trajectory, validated
     exactly) and is re-checked by the harness like every planner's; the curves' ``epsilon`` is the
-    exploration σ of each episode."""
+    exploration σ of each episode. :class:`FRSVGBackend` is the same for :mod:`learned.frsvg`."""
 
     revision_key = "ddpg_revision"
     config_key = "ddpg"
+    #: The package of the algorithm: its config class, ``preset``, ``TRAINER_REVISION``.
+    package = "learned.ddpg"
+    config_name = "DDPGConfig"
+
+    def _package(self) -> Any:
+        import importlib
+
+        return importlib.import_module(self.package)
 
     def _config_class(self) -> type:
-        from learned.ddpg import DDPGConfig
-
-        return DDPGConfig
+        return getattr(self._package(), self.config_name)
 
     def revision(self) -> int:
-        from learned.ddpg import TRAINER_REVISION
-
-        return TRAINER_REVISION
+        return int(self._package().TRAINER_REVISION)
 
     backend_keys = frozenset({"preset"})
 
@@ -254,21 +259,24 @@ class DDPGBackend(GridAgentBackend):
         return kw
 
     def _make_agent(self, kw: dict[str, Any], own: dict[str, Any]) -> Any:
-        from learned.ddpg import preset
-
-        return preset(self._preset_name(own), **kw)
+        return self._package().preset(self._preset_name(own), **kw)
 
     def resolved(self, config: dict[str, Any]) -> dict[str, Any]:
         out = super().resolved(config)
         out["preset"] = self._preset_name(config)
         return out
 
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+        from learned.ddpg import train_ddpg
+
+        return train_ddpg(world, agent, seeds, rew)
+
     def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
-        from learned.ddpg import agent_policy, train_ddpg, uav_config
+        from learned.ddpg import agent_policy, uav_config
         from learned.uav_planner import ContinuousAgentPlanner
 
         agent, rew = self.split(config)
-        res = train_ddpg(world, agent, list(seeds), rew)
+        res = self._fit(world, agent, rew, list(seeds))
         ucfg = uav_config(res.config, rew)
         v_max = ucfg.v_max * world.cell_size / ucfg.dt
         m = len(seeds)
@@ -288,6 +296,22 @@ class DDPGBackend(GridAgentBackend):
         return out
 
 
+class FRSVGBackend(DDPGBackend):
+    """The batched FRSVG trainer of :mod:`learned.frsvg` (RSVG(0), docs/frsvg.md): DDPGBackend's
+    protocol with the fields of :class:`learned.frsvg.FRSVGConfig`; the rollout is the policy's mean
+    action tanh(μ(h)); the curves' ``epsilon`` is the policy's σ at each episode's first observation."""
+
+    revision_key = "frsvg_revision"
+    config_key = "frsvg"
+    package = "learned.frsvg"
+    config_name = "FRSVGConfig"
+
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+        from learned.frsvg import train_frsvg
+
+        return train_frsvg(world, agent, seeds, rew)
+
+
 def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) -> None:
     """Register every backend whose trainer is installed (called by the harness on first use)."""
     try:
@@ -299,3 +323,4 @@ def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) 
     register("ddqn", lambda: DQNBackend("ddqn"))
     register("qlearning", lambda: QLearningBackend("qlearning"))
     register("ddpg", lambda: DDPGBackend("ddpg"))
+    register("frsvg", lambda: FRSVGBackend("frsvg"))

@@ -205,3 +205,81 @@ def test_bad_preset_and_wrong_config_class():
     with pytest.raises(ParameterError, match="FRSVGConfig"):
         train_frsvg(OPEN, ddpg_preset("cpu", episodes=1), [1])
     assert not isinstance(preset("cpu"), DDPGConfig)
+
+
+EXP = """
+name = "frsvg"
+worlds = ["trap:size=12,traps=0,walls=0"]
+[[agent]]
+algo = "frsvg"
+label = "FRSVG-RS"
+agents = 2
+config = { reward = "cumulative", reading = "potential", rs = "hard", episodes = 3, learning_starts = 20, lstm = 8 }
+"""
+
+
+def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
+    from evaluation.experiment import parse_experiment, validate
+    from evaluation.runner import run_experiment
+    from evaluation.store import Store
+    from worldgen.registry import load_world
+
+    store = Store(tmp_path / "t.db")
+    exp = validate(parse_experiment(EXP, "frsvg.toml"))
+    summary = run_experiment(exp, store, jobs=1, show_progress=False)
+    assert summary.done_runs == 2 and summary.error_runs == 0
+    rows = sorted(store.runs(trajectories=True), key=lambda r: r["seed"])
+    direct = train_frsvg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=8), [0, 1],
+                         RewardConfig(model="cumulative", reading="potential", rs="hard"))
+    for k, r in enumerate(rows):
+        assert r["planner"] == "frsvg" and r["outcome"] == direct.rollout.outcomes[k].value
+        np.testing.assert_allclose(np.asarray(r["trajectory"])[: len(direct.rollout.paths[k]), :2],
+                                   direct.rollout.paths[k] / load_world(OPEN).cell_size, atol=1e-9)
+    resolved = exp.cells()[0].entry.config()["resolved"]
+    assert resolved["preset"] == "cpu" and resolved["frsvg"]["log_std_init"] == 0.0 and "frsvg_revision" in resolved
+
+
+def test_backend_refuses_ddpg_keys_and_unknown_presets():
+    from evaluation.learned_backends import FRSVGBackend
+
+    with pytest.raises(ParameterError, match="sigma_start"):
+        FRSVGBackend("frsvg").split({"sigma_start": 0.5})
+    with pytest.raises(ParameterError, match="FRSVG preset"):
+        FRSVGBackend("frsvg").split({"preset": "gpu"})
+    agent, rew = FRSVGBackend("frsvg").split({"preset": "paper", "reward": "traditional", "actor_hidden": "32x32"})
+    assert agent.actor_hidden == (32, 32) and agent.lstm == 256 and rew.model == "traditional"
+
+
+def test_cli_train_frsvg_end_to_end(tmp_path, capsys):
+    import json
+
+    from evaluation.cli.main import main
+
+    out = tmp_path / "run"
+    code = main(["train", OPEN, "--agent", "frsvg", "--reward", "cumulative", "--rs", "soft", "--agents", "2",
+                 "--episodes", "3", "--preset", "cpu", "--batch-size", "4", "-o", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["agent"] == "frsvg" and s["agents"] == 2 and s["reached"] + s["trapped"] + s["crashed"] == 2
+    assert s["config"]["bptt"] == "window" and s["config"]["log_std_min"] == pytest.approx(math.log(0.05))
+    assert s["reward"]["rs"] == "soft" and s["config"]["batch_size"] == 4
+    saved = torch.load(out / "actors.pt", weights_only=True)
+    assert saved["format"] == "trapbench-frsvg-actors" and saved["params"]["out.w"].shape == (2, 64, 4)
+    eps = np.load(out / "curves.npz")["epsilon"]
+    assert eps.shape == (2, 3) and np.all((eps >= 0.05) & (eps <= 2.0))
+
+
+@pytest.mark.parametrize("argv", [
+    ["--agent", "frsvg", "--head", "action-out"], ["--agent", "frsvg", "--step-cap", "HW"],
+    ["--agent", "frsvg", "--settings", "competent"], ["--agent", "frsvg", "--preset", "gpu"],
+    ["--agent", "frsvg", "--bptt", "none"], ["--agent", "frsvg", "--batch-size", "0"],
+    ["--agent", "frsvg", "--eps-start", "0.5"], ["--agent", "frsvg", "--rs-reading", "entry", "--rs", "hard"],
+])
+def test_cli_frsvg_bad_input_exits_2(argv, capsys):
+    from evaluation.cli.main import main
+
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["train", OPEN, *argv]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err

@@ -1,6 +1,7 @@
 """``trapbench train WORLD``: train M independent grid agents (DQN, Double DQN, SB3 DQN, or tabular
 Q-learning, the control without function approximation: :mod:`learned.tabular`), or continuous
-(recurrent) DDPG agents on the continuous POMDP world (``--agent ddpg``: :mod:`evaluation.cli.train_ddpg`).
+(recurrent) DDPG or FRSVG agents on the continuous POMDP world (``--agent ddpg|frsvg``:
+:mod:`evaluation.cli.train_ddpg`).
 
 ``--settings paper|competent`` picks a named set of learned-agent settings (:mod:`learned.settings`);
 every other option overrides it.
@@ -31,7 +32,9 @@ from learned.settings import NAMED_SETTINGS
 from .console import console, err_console, print_json
 from .outputs import check_output_dir
 
-AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning", "ddpg")
+AGENTS = ("dqn", "ddqn", "sb3-dqn", "qlearning", "ddpg", "frsvg")
+#: The continuous world's actor-critic agents (:mod:`evaluation.cli.train_ddpg`).
+CONTINUOUS = ("ddpg", "frsvg")
 #: Options that set a network trainer's hyper-parameters (not the tabular agent's).
 NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "--lr"),
                    ("target_update", "--target-update"), ("update_every", "--update-every"),
@@ -40,7 +43,7 @@ NETWORK_OPTIONS = (("head", "--head"), ("batch_size", "--batch-size"), ("lr", "-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train independent DQN / DDQN / SB3-DQN / tabular Q-learning agents on a grid world, "
-                                     "or DDPG agents on the continuous world",
+                                     "or DDPG / FRSVG agents on the continuous world",
                        description=__doc__)
     p.add_argument("world", metavar="WORLD", help="world name (trapbench worlds list)")
     p.add_argument("--agent", choices=AGENTS, default="dqn", help="algorithm (default dqn)")
@@ -98,22 +101,25 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weights kept: the final ones (default) or the best greedy snapshot, SB3 EvalCallback's rule "
                         "(competent; needs --eval-every)")
     p.add_argument("--update-every", type=int, default=None,
-                   help="dqn/ddqn/sb3-dqn/ddpg: environment steps between gradient updates (default 1; competent 4; ddpg cpu 4)")
+                   help="dqn/ddqn/sb3-dqn/ddpg/frsvg: environment steps between gradient updates (default 1; competent 4; "
+                        "ddpg/frsvg cpu 4)")
     p.add_argument("--inputs", choices=("position", "rowcol"), default=None,
                    help="dqn/ddqn/sb3-dqn: the position input, [x, y] (default) or a one-hot row and column "
                         "(H + W inputs; competent)")
-    p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side; ddpg: sequences)")
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3; ddpg: actor and critic)")
+    p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side; ddpg/frsvg: sequences)")
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3; ddpg/frsvg: actor and critic)")
     p.add_argument("--target-update", type=int, default=None,
-                   help="gradient updates between target copies (default 250; ddpg: between soft updates, K)")
+                   help="gradient updates between target copies (default 250; ddpg/frsvg: between soft updates, K)")
     p.add_argument("--alpha", type=float, default=None,
                    help="qlearning: learning rate α of the tabular update, in (0, 1] (default 0.1)")
     p.add_argument("--preset", choices=("paper", "cpu"), default=None,
-                   help="ddpg: network and training sizes (learned.ddpg.PRESETS; default cpu; paper: Table 5, days per agent)")
+                   help="ddpg/frsvg: network and training sizes (learned.ddpg.PRESETS, learned.frsvg.PRESETS; default cpu; "
+                        "paper: Table 5, days per agent)")
     p.add_argument("--bptt", choices=("episode", "window"), default=None,
-                   help="ddpg: BPTT over whole episodes (RDPG) or over windows from the stored state after a burn-in (R2D2)")
+                   help="ddpg/frsvg: BPTT over whole episodes (RDPG) or over windows from the stored state after a burn-in "
+                        "(R2D2; frsvg's default, its 'fast' reading)")
     p.add_argument("--map", choices=("known", "observed"), default=None,
-                   help="ddpg: region segmentation of the true map or of each agent's map as seen (default known)")
+                   help="ddpg/frsvg: region segmentation of the true map or of each agent's map as seen (default known)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the trapbench trainer (default 1)")
     p.add_argument("--jobs", type=int, default=None, help="sb3-dqn: parallel processes (default: one per core)")
     p.add_argument("-o", "--output", type=Path, default=None, help="run directory to write")
@@ -218,10 +224,10 @@ def _save(out: Path, result: Any, summary: dict[str, Any]) -> None:
     from learned.agent_io import save_agents
 
     out.mkdir(parents=True, exist_ok=True)
-    if summary["agent"] == "ddpg":
+    if summary["agent"] in CONTINUOUS:
         from .train_ddpg import save_actors
 
-        save_actors(out / "actors.pt", result)
+        save_actors(out / "actors.pt", result, summary["agent"])
     elif summary["agent"] == "qlearning":
         np.savez_compressed(out / "qtables.npz", q=result.params[0].numpy(), seeds=np.array(result.seeds))
     else:
@@ -248,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     from learned.dqn import agent_seeds
 
-    if args.agent == "ddpg":
+    if args.agent in CONTINUOUS:
         from .train_ddpg import configs
 
         cfg, rcfg = configs(args)
@@ -257,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         from learned.gridenv import make_grid_reward
 
         if any(getattr(args, k) is not None for k in ("preset", "bptt", "map")):
-            raise ParameterError("--preset, --bptt and --map are ddpg options (--agent ddpg)")
+            raise ParameterError("--preset, --bptt and --map are options of the continuous agents (--agent ddpg|frsvg)")
         cfg, rcfg = _configs(args)
         reward = make_grid_reward(world, rcfg)  # validates the reward/RS combination before training
     seeds = agent_seeds(args.seed, args.agents)
@@ -270,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(summary)
         if args.output is not None:
-            weights = {"qlearning": "qtables.npz", "ddpg": "actors.pt"}.get(args.agent, "agents.pt")
+            weights = {"qlearning": "qtables.npz", "ddpg": "actors.pt", "frsvg": "actors.pt"}.get(args.agent, "agents.pt")
             console.print(f"wrote {args.output}/{weights}, curves.npz, summary.json")
     return 0
 
@@ -291,7 +297,7 @@ def _train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, reward: An
             bar.update(task, info="(SB3: progress per finished run)")
             return train_sb3_agents(world, cfg, seeds, reward_config=rcfg, jobs=args.jobs)
         torch.set_num_threads(args.threads)
-        if args.agent == "ddpg":
+        if args.agent in CONTINUOUS:
             from .train_ddpg import train as train_ddpg
 
             return train_ddpg(args, world, cfg, rcfg, seeds, bar, task)

@@ -1,13 +1,16 @@
-"""``trapbench train WORLD --agent ddpg``: the batched (recurrent) DDPG on the continuous POMDP world.
+"""``trapbench train WORLD --agent ddpg|frsvg``: the batched (recurrent) DDPG or FRSVG on the continuous
+POMDP world.
 
-The options map onto an ``[[agent]]`` config table of the ``ddpg`` learned backend
-(:class:`evaluation.learned_backends.DDPGBackend`), split as the harness splits it: ``--preset
+The options map onto an ``[[agent]]`` config table of the ``ddpg`` or ``frsvg`` learned backend
+(:class:`evaluation.learned_backends.DDPGBackend`, :class:`~evaluation.learned_backends.FRSVGBackend`),
+split as the harness splits it: ``--preset
 paper|cpu`` (default cpu) under the other options; ``--lr`` sets the actor's and the critic's
 learning rate, ``--target-update`` the soft-update period K, ``--batch-size`` the sequences per
 update, ``--map known|observed`` the map region segmentation reads, ``--bptt episode|window`` the
 BPTT mode. The grid agents' ε, head, start and greedy-evaluation options are refused. ``-o DIR``
 writes ``actors.pt`` (the stacked actor weights, the resolved config, reward and seeds; no
-critics), ``curves.npz`` (with σ as ``epsilon``) and ``summary.json``.
+critics), ``curves.npz`` (with σ as ``epsilon``: DDPG's exploration noise, FRSVG's policy σ at
+each episode's start) and ``summary.json``.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import numpy as np
 
 from worldgen.errors import ParameterError
 
-#: Grid-agent options --agent ddpg refuses (dest, flag).
+#: Grid-agent options the continuous agents refuse (dest, flag).
 GRID_ONLY = (("head", "--head"), ("start", "--start"), ("eps_start", "--eps-start"), ("eps_min", "--eps-end"),
              ("eps_step", "--eps-step"), ("eval_every", "--eval-every"), ("converge_on", "--converge-on"),
              ("keep", "--keep"), ("alpha", "--alpha"), ("jobs", "--jobs"), ("inputs", "--inputs"))
@@ -30,42 +33,50 @@ KEYS = {"reading": "reading", "goal_phi": "goal_phi", "rs": "rs", "C": "C", "l":
         "target_update": "target_every", "bptt": "bptt", "map": "map"}
 
 
-def configs(args: argparse.Namespace) -> tuple[Any, Any]:
-    """(DDPGConfig, RewardConfig) the options ask for."""
-    from evaluation.learned_backends import DDPGBackend
+def backend(agent: str) -> Any:
+    """The learned backend of ``--agent ddpg`` or ``--agent frsvg``."""
+    from evaluation.learned_backends import DDPGBackend, FRSVGBackend
 
-    given = [flag for dest, flag in GRID_ONLY if getattr(args, dest, None) is not None]
+    return FRSVGBackend(agent) if agent == "frsvg" else DDPGBackend(agent)
+
+
+def configs(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(agent config, RewardConfig) the options ask for (DDPGConfig or FRSVGConfig)."""
+    flag = f"--agent {args.agent}"
+    given = [f for dest, f in GRID_ONLY if getattr(args, dest, None) is not None]
     if given:
-        raise ParameterError(f"{', '.join(given)}: grid-agent options; --agent ddpg does not take them")
+        raise ParameterError(f"{', '.join(given)}: grid-agent options; {flag} does not take them")
     if args.settings != "paper":
-        raise ParameterError("--settings names the grid agents' settings; --agent ddpg takes --preset paper|cpu")
+        raise ParameterError(f"--settings names the grid agents' settings; {flag} takes --preset paper|cpu")
     if args.rs_reading != "markov":
         raise ParameterError("the continuous world implements only the markov RS reading")
     if isinstance(args.step_cap, str):
-        raise ParameterError("--agent ddpg takes --step-cap as a number of steps")
+        raise ParameterError(f"{flag} takes --step-cap as a number of steps")
     config: dict[str, Any] = {"reward": args.reward, "preset": args.preset or "cpu"}
     config.update({key: getattr(args, dest) for dest, key in KEYS.items() if getattr(args, dest) is not None})
     if args.lr is not None:
         config["lr_actor"] = config["lr_critic"] = args.lr
-    return DDPGBackend("ddpg").split(config)
+    return backend(args.agent).split(config)
 
 
 def train(args: argparse.Namespace, world: Any, cfg: Any, rcfg: Any, seeds: list[int], bar: Any, task: Any) -> Any:
     """Train with a progress bar (the train command's)."""
     from learned.ddpg import BatchedDDPGTrainer
+    from learned.frsvg import BatchedFRSVGTrainer
 
     def progress(p: Any) -> None:
         done = int(np.minimum(p.episodes_done, p.total_episodes).sum())
         sps = p.agent_steps / p.elapsed_s if p.elapsed_s > 0 else 0.0
         bar.update(task, completed=done, info=f"{sps:,.0f} agent-steps/s · success {100 * p.recent_success:.0f}%")
 
-    return BatchedDDPGTrainer(world, cfg, seeds, rcfg).run(progress, progress_every=50)
+    trainer = BatchedFRSVGTrainer if args.agent == "frsvg" else BatchedDDPGTrainer
+    return trainer(world, cfg, seeds, rcfg).run(progress, progress_every=50)
 
 
-def save_actors(path: Path, result: Any) -> None:
-    """The stacked actors of a run with what is needed to rebuild their policies."""
+def save_actors(path: Path, result: Any, agent: str = "ddpg") -> None:
+    """The stacked actors of a run (``agent``: ddpg or frsvg) with what is needed to rebuild their policies."""
     import torch
 
-    torch.save({"format": "trapbench-ddpg-actors", "version": 1, "params": result.params,
+    torch.save({"format": f"trapbench-{agent}-actors", "version": 1, "params": result.params,
                 "config": result.config.to_dict(), "reward": result.reward_config, "seeds": list(result.seeds),
                 "world": result.world.name, "obs_dim": result.extra["shape"].obs_dim}, path)
