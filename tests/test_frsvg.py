@@ -20,18 +20,24 @@ from learned.frsvg.losses import frsvg_losses
 from learned.rewards import RewardConfig
 from learned.rng import EXPLORE, AgentStreams
 from worldgen.errors import ParameterError
+from worldgen.registry import load_world
 
 OPEN = "trap:size=12,traps=0,walls=0"
 SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,), actor_out=4)
 FF = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=0, critic_pre=(), critic_hidden=(6,), actor_out=4)
-#: Narrow σ bounds, so some of the random nets' log σ outputs are clamped and some are not.
-CFG = FRSVGConfig(gamma=0.9, log_std_init=0.1, log_std_min=-0.2, log_std_max=0.3)
+#: Narrow σ bounds (a cap falling from e^0.3 to e^-0.1 over 5 episodes, a floor e^-0.2), so some of
+#: the random nets' log σ outputs are clamped and some are not.
+CFG = FRSVGConfig(gamma=0.9, log_std_init=0.1, log_std_min=-0.2, sigma_start=math.exp(0.3),
+                  sigma_min=math.exp(-0.1), sigma_episodes=5)
+#: The three agents' finished episodes: caps e^0.3, e^0.1, e^-0.1.
+EPISODES = np.array([0, 2, 7])
 
 
-def ref_policy(raw: torch.Tensor, nu: torch.Tensor, cfg: FRSVGConfig) -> torch.Tensor:
-    """a = tanh(μ + σ ν), σ = exp(clamp(raw log σ + init, min, max)), written out again."""
-    log_std = torch.minimum(torch.maximum(raw[..., 2:] + cfg.log_std_init, torch.tensor(cfg.log_std_min)),
-                            torch.tensor(cfg.log_std_max))
+def ref_policy(raw: torch.Tensor, nu: torch.Tensor, cfg: FRSVGConfig, episodes: int) -> torch.Tensor:
+    """a = tanh(μ + σ ν), σ = exp(clamp(raw log σ + init, min, ln cap)), cap linear in the episodes."""
+    frac = min(episodes / (cfg.sigma_episodes - 1), 1.0)
+    cap = math.log(cfg.sigma_start + (cfg.sigma_min - cfg.sigma_start) * frac)
+    log_std = torch.clamp(raw[..., 2:] + cfg.log_std_init, cfg.log_std_min, cap)
     return torch.tanh(raw[..., :2] + torch.exp(log_std) * nu)
 
 
@@ -43,15 +49,15 @@ def run(fn, obs, state, split):
     return torch.cat([first, fn(obs[:, split:], None if s is None else (s[0].detach(), s[1].detach()))[0]], 1)
 
 
-def ref_losses(a, c, at, ct, cfg, obs, act, rew, term, train, nu_next, nu, states, split):
+def ref_losses(a, c, at, ct, cfg, episodes, obs, act, rew, term, train, nu_next, nu, states, split):
     """One agent's RSVG(0) critic and actor losses with plain modules (docs/frsvg.md)."""
     t = act.shape[1]
     sa, sc = states
     with torch.no_grad():
-        a_next = ref_policy(run(at.raw, obs, sa, 0), nu_next, cfg)
+        a_next = ref_policy(run(at.raw, obs, sa, 0), nu_next, cfg, episodes)
         y = rew + cfg.gamma * (1 - term) * ct.head(run(ct.history, obs, sc, 0)[:, 1:], a_next[:, 1:])
     z = run(c.history, obs[:, :t], sc, split)
-    a_pi = ref_policy(run(a.raw, obs[:, :t], sa, split), nu, cfg)
+    a_pi = ref_policy(run(a.raw, obs[:, :t], sa, split), nu, cfg, episodes)
     n = train.sum().clamp(min=1)
     lc = (train * (c.head(z, act) - y) ** 2).sum() / n
     for p in c.parameters():
@@ -93,15 +99,18 @@ def test_losses_and_gradients_match_plain_reference(shape, split, stored):
         states = tuple((torch.randn(m, b, shape.lstm, generator=g), torch.randn(m, b, shape.lstm, generator=g))
                        for _ in range(2))
     raw = actor_raw(online[0], shape, obs)[0][..., 2:] + CFG.log_std_init
-    clamped = (raw < CFG.log_std_min) | (raw > CFG.log_std_max)
-    assert clamped.any() and not clamped.all()   # both sides of the clamp are exercised
-    lc, la = frsvg_losses(*online, *target, shape, CFG, obs, act, rew, term, train, nu_next, nu, states, split)
+    cap = torch.tensor([0.3, 0.1, -0.1]).reshape(3, 1, 1, 1)
+    assert (raw < CFG.log_std_min).any() and (raw > cap).any()   # both sides of the clamp are exercised
+    assert ((raw > CFG.log_std_min) & (raw < cap)).any()
+    lc, la = frsvg_losses(*online, *target, shape, CFG, obs, act, rew, term, train, nu_next, nu, EPISODES, states,
+                          split)
     (lc.sum() + la.sum()).backward()
     for k in range(m):
         a, c = RefActor(online[0], shape, k), RefCritic(online[1], shape, k)
         at, ct = RefActor(target[0], shape, k), RefCritic(target[1], shape, k)
         sk = tuple(None if s is None else (s[0][k][None].contiguous(), s[1][k][None].contiguous()) for s in states)
-        rc, ra = ref_losses(a, c, at, ct, CFG, obs[k], act[k], rew[k], term[k], train[k], nu_next[k], nu[k], sk, split)
+        rc, ra = ref_losses(a, c, at, ct, CFG, int(EPISODES[k]), obs[k], act[k], rew[k], term[k], train[k],
+                            nu_next[k], nu[k], sk, split)
         assert torch.allclose(lc[k], rc, rtol=1e-5, atol=1e-6) and torch.allclose(la[k], ra, rtol=1e-5, atol=1e-6)
         (rc + ra).backward()
         for ref, net in ((a, online[0]), (c, online[1])):
@@ -117,10 +126,10 @@ def test_zero_noise_is_ddpg_on_the_mean_action():
     """With ν = ν' = 0 the stochastic policy is tanh(μ): FRSVG's losses are DDPG's on the same nets."""
     online, target = _nets(SHAPE)
     obs, act, rew, term, train, nu_next, nu = _batch(3, 4, 6, SHAPE.obs_dim, 5)
-    got = frsvg_losses(*online, *target, SHAPE, CFG, obs, act, rew, term, train, 0 * nu_next, 0 * nu)
+    got = frsvg_losses(*online, *target, SHAPE, CFG, obs, act, rew, term, train, 0 * nu_next, 0 * nu, EPISODES)
     want = ddpg_losses(*online, *target, SHAPE, obs, act, rew, term, train, CFG.gamma)
     assert all(torch.allclose(x, y, atol=1e-6) for x, y in zip(got, want))
-    noisy = frsvg_losses(*online, *target, SHAPE, CFG, obs, act, rew, term, train, nu_next, nu)
+    noisy = frsvg_losses(*online, *target, SHAPE, CFG, obs, act, rew, term, train, nu_next, nu, EPISODES)
     assert not torch.allclose(noisy[1], want[1])
 
 
@@ -130,13 +139,14 @@ def test_mean_action_and_exploring_sample():
     raw = actor_raw(a, SHAPE, obs)[0][:, 0, 0]
     assert torch.allclose(actor(a, SHAPE, obs)[0][:, 0, 0], torch.tanh(raw[:, :2]))
     cfg = preset("cpu")
-    algo = FRSVGAlgorithm(cfg)
-    scale = algo.scale(raw, np.zeros(2))
-    sigma = np.exp(np.clip(raw[:, 2:].detach().numpy().astype(np.float64) + cfg.log_std_init,
-                           cfg.log_std_min, cfg.log_std_max))
+    algo = FRSVGAlgorithm(cfg.resolved(load_world(OPEN)))
+    done = np.array([0, 150])                        # caps 1.0 and 1 − 0.95 · 150 / 299
+    scale = algo.scale(raw, done)
+    cap = np.array([1.0, 1.0 - 0.95 * 150 / 299])[:, None]
+    sigma = np.minimum(np.exp(np.maximum(raw[:, 2:].detach().numpy().astype(np.float64), cfg.log_std_min)), cap)
     np.testing.assert_allclose(scale, sigma.mean(1), rtol=1e-6)
-    assert np.all(np.abs(scale - 1.0) < 0.5)          # σ ≈ exp(0) = 1 at initialisation
-    got = algo.explore(raw, scale, AgentStreams(np.array([7, 8]), EXPLORE))
+    assert np.all(sigma[0] > 0.5) and np.all(sigma <= cap + 1e-7)   # σ ≈ exp(0) = 1 at initialisation, capped
+    got = algo.explore(raw, done, AgentStreams(np.array([7, 8]), EXPLORE))
     nu = gaussian(AgentStreams(np.array([7, 8]), EXPLORE))
     want = np.tanh(raw[:, :2].detach().numpy().astype(np.float64) + sigma * nu)
     np.testing.assert_allclose(got, want, rtol=1e-6)
@@ -174,7 +184,8 @@ def test_same_seed_same_result_and_sigma_curve():
     assert np.array_equal(a.returns, b.returns) and np.array_equal(a.epsilon, b.epsilon)
     assert a.losses.shape[0] > 0 and np.isfinite(a.losses[~np.isnan(a.losses)]).all()
     assert a.params["out.w"].shape == (3, 64, 4)
-    assert np.all((a.epsilon >= 0.05) & (a.epsilon <= 2.0)) and np.all(np.abs(a.epsilon[:, 0] - 1) < 0.5)
+    cap = a.config.sigma(np.arange(4))
+    assert np.all((a.epsilon >= 0.05 - 1e-6) & (a.epsilon <= cap + 1e-6)) and np.all(a.epsilon[:, 0] > 0.5)
 
 
 def test_feed_forward_trains_and_evaluates():
@@ -189,9 +200,9 @@ def test_presets_read_fast_as_windows_from_the_stored_state():
     assert math.isclose(math.exp(paper.log_std_min), 0.05) and paper.log_std_init == 0.0
 
 
-@pytest.mark.parametrize("kw", [{"log_std_min": 1.0, "log_std_max": 0.0}, {"log_std_init": 5.0},
-                                {"log_std_min": float("nan")}, {"log_std_max": True}, {"lstm": -1},
-                                {"bptt": "truncated"}, {"tau": 0.0}])
+@pytest.mark.parametrize("kw", [{"log_std_min": 0.0}, {"log_std_init": float("inf")}, {"sigma_min": 0.0},
+                                {"log_std_min": float("nan")}, {"log_std_init": True}, {"lstm": -1},
+                                {"bptt": "truncated"}, {"tau": 0.0}, {"sigma_min": 2.0}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         FRSVGConfig(**kw)
@@ -201,7 +212,7 @@ def test_bad_preset_and_wrong_config_class():
     with pytest.raises(ParameterError):
         preset("gpu")
     with pytest.raises(TypeError):
-        FRSVGConfig(sigma_start=0.5)   # DDPG's noise schedule is no FRSVG setting
+        FRSVGConfig(log_std_max=0.5)   # the cap is the σ schedule, not a fixed bound
     with pytest.raises(ParameterError, match="FRSVGConfig"):
         train_frsvg(OPEN, ddpg_preset("cpu", episodes=1), [1])
     assert not isinstance(preset("cpu"), DDPGConfig)
@@ -222,7 +233,6 @@ def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
     from evaluation.experiment import parse_experiment, validate
     from evaluation.runner import run_experiment
     from evaluation.store import Store
-    from worldgen.registry import load_world
 
     store = Store(tmp_path / "t.db")
     exp = validate(parse_experiment(EXP, "frsvg.toml"))
@@ -242,8 +252,8 @@ def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
 def test_backend_refuses_ddpg_keys_and_unknown_presets():
     from evaluation.learned_backends import FRSVGBackend
 
-    with pytest.raises(ParameterError, match="sigma_start"):
-        FRSVGBackend("frsvg").split({"sigma_start": 0.5})
+    with pytest.raises(ParameterError, match="eps_start"):
+        FRSVGBackend("frsvg").split({"eps_start": 0.5})
     with pytest.raises(ParameterError, match="FRSVG preset"):
         FRSVGBackend("frsvg").split({"preset": "gpu"})
     agent, rew = FRSVGBackend("frsvg").split({"preset": "paper", "reward": "traditional", "actor_hidden": "32x32"})
@@ -266,7 +276,7 @@ def test_cli_train_frsvg_end_to_end(tmp_path, capsys):
     saved = torch.load(out / "actors.pt", weights_only=True)
     assert saved["format"] == "trapbench-frsvg-actors" and saved["params"]["out.w"].shape == (2, 64, 4)
     eps = np.load(out / "curves.npz")["epsilon"]
-    assert eps.shape == (2, 3) and np.all((eps >= 0.05) & (eps <= 2.0))
+    assert eps.shape == (2, 3) and np.all((eps >= 0.05 - 1e-6) & (eps <= 1.0 + 1e-6))
 
 
 @pytest.mark.parametrize("argv", [

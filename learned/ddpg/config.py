@@ -36,8 +36,9 @@ def _positive_int(name: str, v: Any, allow_zero: bool = False) -> None:
 @dataclass(frozen=True)
 class ActorCriticConfig:
     """What every batched (recurrent) actor-critic agent of the shared trainer has (networks,
-    BPTT, replay, update schedule, world settings); ``None`` fields are derived from the world.
-    :class:`DDPGConfig` adds its exploration noise, :class:`learned.frsvg.FRSVGConfig` its policy's σ bounds."""
+    BPTT, replay, update schedule, Table 5's σ schedule, world settings); ``None`` fields are derived
+    from the world. :class:`DDPGConfig` reads the σ schedule as its exploration noise,
+    :class:`learned.frsvg.FRSVGConfig` as the cap on its policy's σ and adds the σ head's settings."""
 
     actor_hidden: tuple[int, ...] = (256, 256)   # FC layers before the LSTM (ReLU)
     lstm: int = 256                              # LSTM width; 0: feed-forward
@@ -55,6 +56,9 @@ class ActorCriticConfig:
     capacity: int | None = None                  # transitions per agent; None: N × 100000
     learning_starts: int | None = None           # lockstep steps before learning; None: batch size
     update_every: int = 1                        # environment steps between gradient updates
+    sigma_start: float = 1.0                     # Table 5's σ schedule: DDPG's noise σ, FRSVG's cap on its policy's σ
+    sigma_min: float = 0.05
+    sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
     warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: the exploring policy or uniform (SB3's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
@@ -88,9 +92,11 @@ class ActorCriticConfig:
             raise ParameterError(f"tau must be in (0, 1], got {self.tau!r}")
         for name in ("target_every", "update_every", "episodes", "group_size", "converge_window"):
             _positive_int(name, getattr(self, name))
-        for name in ("batch_size", "capacity", "learning_starts", "step_cap"):
+        for name in ("batch_size", "capacity", "learning_starts", "step_cap", "sigma_episodes"):
             if getattr(self, name) is not None:
                 _positive_int(name, getattr(self, name))
+        if not 0.0 <= self.sigma_min <= self.sigma_start:
+            raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
         if self.warmup not in ("policy", "uniform"):
             raise ParameterError(f"warmup must be 'policy' or 'uniform', got {self.warmup!r}")
         if self.crash not in ("end", "refuse"):
@@ -114,7 +120,15 @@ class ActorCriticConfig:
         n = max(h, w)
         batch = self.batch_size or 2 * n
         return replace(self, batch_size=batch, capacity=self.capacity or n * 100_000,
-                       learning_starts=self.learning_starts or batch, step_cap=self.step_cap or 2 * (h + w))
+                       learning_starts=self.learning_starts or batch, step_cap=self.step_cap or 2 * (h + w),
+                       sigma_episodes=self.sigma_episodes or self.episodes)
+
+    def sigma(self, episodes_done: Any) -> Any:
+        """σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to ``sigma_min``
+        over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
+        n = self.sigma_episodes or self.episodes
+        frac = np.minimum(np.asarray(episodes_done, dtype=np.float64) / max(1, n - 1), 1.0)
+        return self.sigma_start + (self.sigma_min - self.sigma_start) * frac
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -132,29 +146,8 @@ class ActorCriticConfig:
 
 @dataclass(frozen=True)
 class DDPGConfig(ActorCriticConfig):
-    """Hyper-parameters of one DDPG agent: the shared ones and its Gaussian exploration noise."""
-
-    sigma_start: float = 1.0                     # Gaussian exploration noise in the normalised box [-1, 1]²
-    sigma_min: float = 0.05
-    sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.sigma_episodes is not None:
-            _positive_int("sigma_episodes", self.sigma_episodes)
-        if not 0.0 <= self.sigma_min <= self.sigma_start:
-            raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
-
-    def resolved(self, world: World) -> "DDPGConfig":
-        """A copy with every ``None`` replaced by its world-derived default."""
-        return replace(super().resolved(world), sigma_episodes=self.sigma_episodes or self.episodes)
-
-    def sigma(self, episodes_done: Any) -> Any:
-        """Exploration σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to
-        ``sigma_min`` over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
-        n = self.sigma_episodes or self.episodes
-        frac = np.minimum(np.asarray(episodes_done, dtype=np.float64) / max(1, n - 1), 1.0)
-        return self.sigma_start + (self.sigma_min - self.sigma_start) * frac
+    """Hyper-parameters of one DDPG agent: the shared ones, the σ schedule read as its Gaussian
+    exploration noise (Table 5's σ 1.0 → 0.05)."""
 
 
 #: The named presets: config keys -> values over the defaults (docs/ddpg.md, "Presets").

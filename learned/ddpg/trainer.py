@@ -108,14 +108,14 @@ class Algorithm:
         agents' finished episodes (DDPG: σ of its schedule)."""
         return self.cfg.sigma(episodes_done)
 
-    def explore(self, raw: torch.Tensor, scale: np.ndarray, streams: AgentStreams) -> np.ndarray:
-        """Exploring actions (G, 2) in [-1, 1]² (float32) from the raw outputs and :meth:`scale`."""
+    def explore(self, raw: torch.Tensor, episodes_done: np.ndarray, streams: AgentStreams) -> np.ndarray:
+        """Exploring actions (G, 2) in [-1, 1]² (float32) from the raw outputs."""
         mu = torch.tanh(raw[:, :ACTION_DIM]).numpy().astype(np.float64)
-        noisy = mu + scale[:, None] * gaussian(streams)
+        noisy = mu + self.cfg.sigma(episodes_done)[:, None] * gaussian(streams)
         return np.clip(noisy, -1.0, 1.0).astype(np.float32)
 
-    @property
-    def policy(self) -> Policy:
+    def policy(self, episodes_done: np.ndarray) -> Policy:
+        """The policy the losses use for agents with ``episodes_done`` finished episodes (DDPG: μ(h))."""
         return deterministic
 
     def noise(self, streams: AgentStreams, batch: int, steps: int, t: int
@@ -173,7 +173,7 @@ class AgentGroup:
         scale = self.algo.scale(raw[:, 0, 0], episodes_done)
         if uniform:
             return (2.0 * self.explore.uniform(2) - 1.0).astype(np.float32), stored, scale
-        return self.algo.explore(raw[:, 0, 0], scale, self.explore), stored, scale
+        return self.algo.explore(raw[:, 0, 0], episodes_done, self.explore), stored, scale
 
     def reset_states(self, done: np.ndarray) -> None:
         """Zero the acting states of the rows where an episode ended."""
@@ -200,7 +200,7 @@ class AgentGroup:
         lc, la = actor_critic_losses(self.actor, self.critic, self.actor_t, self.critic_t, self.shape,
                                      torch.from_numpy(b.obs), torch.from_numpy(b.act), torch.from_numpy(b.rew),
                                      torch.from_numpy(b.term), torch.from_numpy(b.train.astype(np.float32)),
-                                     cfg.gamma, states, burn, self.algo.policy, noise)
+                                     cfg.gamma, states, burn, self.algo.policy(self.replay.episode), noise)
         self.opt.zero_grad(set_to_none=True)
         (lc.sum() + la.sum()).backward()
         self.opt.step()

@@ -9,16 +9,20 @@ FRSVG is named after (docs/frsvg.md):
   every ``update_every`` = k steps on sequence windows started from the stored recurrent state
   (``bptt = window``) — the ``paper`` preset updates every step (k = 1) on windows of 20 after a
   burn-in of 10, the ``cpu`` preset keeps DDPG's cpu sizes (k = 4, windows of 8 after 4);
-* Table 5's "σ 1.0 → 0.05", read for a policy whose σ(h) is learned: σ starts at 1.0
-  (``log_std_init = 0``, the log-σ outputs' offset) and is clamped to [0.05, 2.0]
-  (``log_std_min = ln 0.05``, ``log_std_max = ln 2``); no entropy bonus (RSVG(0) has none), so the
-  floor is what keeps some exploration once the value gradient has shrunk σ.
+* Table 5's "σ 1.0 → 0.05", read for a policy whose σ(h) is learned: the cap of σ(h) falls
+  linearly from ``sigma_start`` = 1.0 to ``sigma_min`` = 0.05 over the agent's episodes (the σ
+  schedule DDPG uses as its noise), and σ(h) ≥ exp(``log_std_min``) = 0.05; σ(h) starts at about
+  1.0 (``log_std_init = 0``, the log-σ outputs' offset). No entropy bonus (RSVG(0) has none). A
+  fixed cap of 2.0 (measured, docs/frsvg.md) left σ(h) at 0.63 after 300 episodes on the open
+  12 × 12 world, and training reached the goal in 1 of 6000 episodes.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from worldgen.errors import ParameterError
 
@@ -29,24 +33,25 @@ from learned.ddpg.config import BPTT, ActorCriticConfig, named_preset
 @dataclass(frozen=True)
 class FRSVGConfig(ActorCriticConfig):
     """Hyper-parameters of one FRSVG agent: the shared ones (:class:`learned.ddpg.config.ActorCriticConfig`)
-    and the bounds of its policy's log σ (pre-squash, per action component)."""
+    and its policy's σ head (pre-squash, per action component; capped by the σ schedule)."""
 
     bptt: BPTT = "window"                 # "fast": windows from the stored state (module docstring)
     log_std_init: float = 0.0             # offset of the log-σ outputs: σ ≈ 1 at initialisation
     log_std_min: float = math.log(0.05)   # σ ≥ 0.05 (Table 5's σ_min, as read here)
-    log_std_max: float = math.log(2.0)    # σ ≤ 2
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("log_std_init", "log_std_min", "log_std_max"):
+        for name in ("log_std_init", "log_std_min"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
-        if not self.log_std_min < self.log_std_max:
-            raise ParameterError(f"need log_std_min < log_std_max, got {self.log_std_min}, {self.log_std_max}")
-        if not self.log_std_min <= self.log_std_init <= self.log_std_max:
-            raise ParameterError(f"log_std_init {self.log_std_init} must lie in [log_std_min, log_std_max] = "
-                                 f"[{self.log_std_min}, {self.log_std_max}]")
+        if not self.sigma_min > 0 or math.exp(self.log_std_min) > self.sigma_min * (1 + 1e-12):
+            raise ParameterError(f"the σ floor exp(log_std_min) = {math.exp(self.log_std_min):.4g} must not exceed "
+                                 f"the cap's end sigma_min = {self.sigma_min} (> 0)")
+
+    def log_std_cap(self, episodes_done: Any) -> np.ndarray:
+        """ln of the cap on σ(h) after ``episodes_done`` finished episodes (the σ schedule)."""
+        return np.log(self.sigma(episodes_done))
 
 
 #: The named presets: config keys -> values over the defaults (module docstring, docs/frsvg.md).

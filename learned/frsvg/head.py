@@ -3,12 +3,15 @@
 The actor is DDPG's network (:mod:`learned.ddpg.nets`) with four outputs instead of two: μ (the
 first two, so :func:`learned.ddpg.nets.actor` is the mean action tanh(μ), used for the
 deterministic evaluation rollouts) and the raw log σ (the last two). log σ = clamp(raw +
-``log_std_init``, ``log_std_min``, ``log_std_max``) (SB3's SAC clamps the same way); the noise is
+``log_std_init``, ``log_std_min``, ln cap) with the agent's cap of the σ schedule
+(:meth:`learned.frsvg.FRSVGConfig.log_std_cap`; SB3's SAC clamps log σ the same way, with fixed
+bounds); the noise is
 added before the squash, so the action stays in the box [-1, 1]² and its gradient with respect to
 μ and σ is tanh's (the reparameterisation trick: ∂a/∂θ = (1 − a²)(∂μ/∂θ + ν ∂σ/∂θ)).
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from learned.ddpg.nets import ACTION_DIM, Net, NetShape, State, actor_raw
@@ -19,10 +22,14 @@ from .config import FRSVGConfig
 ACTOR_OUT = 2 * ACTION_DIM
 
 
-def mean_and_log_std(raw: torch.Tensor, cfg: FRSVGConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """(μ, log σ) of the raw actor outputs (…, 4), log σ clamped to the config's bounds."""
+def mean_and_log_std(raw: torch.Tensor, cfg: FRSVGConfig, episodes_done: np.ndarray
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(μ, log σ) of the raw actor outputs (M, …, 4) of agents with ``episodes_done`` (M,) finished
+    episodes, log σ clamped to [``log_std_min``, ln cap(episodes)]."""
     mu = raw[..., :ACTION_DIM]
-    log_std = torch.clamp(raw[..., ACTION_DIM:] + cfg.log_std_init, cfg.log_std_min, cfg.log_std_max)
+    cap = torch.from_numpy(cfg.log_std_cap(episodes_done).astype(np.float32))
+    cap = cap.reshape((-1,) + (1,) * (raw.dim() - 1))
+    log_std = torch.minimum(torch.clamp(raw[..., ACTION_DIM:] + cfg.log_std_init, min=cfg.log_std_min), cap)
     return mu, log_std
 
 
@@ -34,8 +41,8 @@ def squash(mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor) -> torc
 class StochasticPolicy:
     """The reparameterised policy π(h, ν) over sequences (the losses' ``policy``, :data:`learned.ddpg.losses.Policy`)."""
 
-    def __init__(self, cfg: FRSVGConfig) -> None:
-        self.cfg = cfg
+    def __init__(self, cfg: FRSVGConfig, episodes_done: np.ndarray) -> None:
+        self.cfg, self.episodes_done = cfg, np.asarray(episodes_done)
 
     def __call__(self, net: Net, shape: NetShape, obs: torch.Tensor, state: State | None,
                  noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
@@ -43,5 +50,5 @@ class StochasticPolicy:
         if noise is None:
             raise ValueError("the stochastic policy needs its noise ν")
         raw, state = actor_raw(net, shape, obs, state)
-        mu, log_std = mean_and_log_std(raw, self.cfg)
+        mu, log_std = mean_and_log_std(raw, self.cfg, self.episodes_done)
         return squash(mu, log_std, noise), state

@@ -11,6 +11,7 @@ The computation is :func:`learned.ddpg.losses.actor_critic_losses` with this pol
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from learned.ddpg.losses import actor_critic_losses
@@ -22,11 +23,13 @@ from .head import StochasticPolicy
 
 def frsvg_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net, shape: NetShape,
                  cfg: FRSVGConfig, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor,
-                 train: torch.Tensor, noise_next: torch.Tensor, noise_now: torch.Tensor,
+                 train: torch.Tensor, noise_next: torch.Tensor, noise_now: torch.Tensor, episodes_done: np.ndarray,
                  states: tuple[State | None, State | None] = (None, None), split: int = 0
                  ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-agent (critic loss, actor loss), each (M,). obs (M, B, T + 1, d), act (M, B, T, 2), rew,
     term, train (M, B, T); noise_next (M, B, T + 1, 2) the target policy's ν', noise_now (M, B, T, 2)
-    the online policy's ν; ``states`` the actor's and critic's first states (None: zero)."""
+    the online policy's ν; ``episodes_done`` (M,) the agents' finished episodes (their σ caps);
+    ``states`` the actor's and critic's first states (None: zero)."""
     return actor_critic_losses(online_actor, online_critic, target_actor, target_critic, shape, obs, act, rew, term,
-                               train, cfg.gamma, states, split, StochasticPolicy(cfg), (noise_next, noise_now))
+                               train, cfg.gamma, states, split, StochasticPolicy(cfg, episodes_done),
+                               (noise_next, noise_now))

@@ -7,8 +7,10 @@ is a sample of the policy itself, a = tanh(μ + σ ν) with ν from the agent's 
 added noise, no σ schedule); each update draws fresh noise for the target policy (ν', over the
 T + 1 observations) and for the online policy (ν, over the T trained steps) from the agent's NOISE
 stream — always as many draws as the longest possible sequence, so an agent's noise does not
-depend on the length its batch-mates' episodes trim a mini-batch to. The curves' ``epsilon`` is
-the policy's σ (mean of its two components) at each episode's first observation.
+depend on the length its batch-mates' episodes trim a mini-batch to. σ(h) is capped by the σ
+schedule at the agent's finished-episode count, when acting and in the update (the count the
+agent's replay keeps). The curves' ``epsilon`` is the policy's σ (mean of its two components) at
+each episode's first observation.
 """
 from __future__ import annotations
 
@@ -38,16 +40,16 @@ class FRSVGAlgorithm(Algorithm):
 
     def scale(self, raw: torch.Tensor, episodes_done: np.ndarray) -> np.ndarray:
         """The policy's σ at this step (mean of the two components), per agent."""
-        return mean_and_log_std(raw, self.cfg)[1].exp().mean(dim=-1).numpy().astype(np.float64)
+        return mean_and_log_std(raw, self.cfg, episodes_done)[1].exp().mean(dim=-1).numpy().astype(np.float64)
 
-    def explore(self, raw: torch.Tensor, scale: np.ndarray, streams: AgentStreams) -> np.ndarray:
+    def explore(self, raw: torch.Tensor, episodes_done: np.ndarray, streams: AgentStreams) -> np.ndarray:
         """A sample of the policy, a = tanh(μ + σ ν), ν from the agents' EXPLORE stream."""
-        mu, log_std = (x.numpy().astype(np.float64) for x in mean_and_log_std(raw, self.cfg))
+        mu, log_std = (x.numpy().astype(np.float64) for x in mean_and_log_std(raw, self.cfg, episodes_done))
         return np.tanh(mu + np.exp(log_std) * gaussian(streams)).astype(np.float32)
 
-    @property
-    def policy(self) -> Policy:
-        return StochasticPolicy(self.cfg)
+    def policy(self, episodes_done: np.ndarray) -> Policy:
+        """π(h, ν) with each agent's σ cap after its ``episodes_done`` finished episodes."""
+        return StochasticPolicy(self.cfg, episodes_done)
 
     def noise(self, streams: AgentStreams, batch: int, steps: int, t: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Fresh ν' (M, B, t + 1, 2) and ν (M, B, t, 2), drawn for ``steps`` and cut to ``t``."""
