@@ -1,5 +1,7 @@
-"""DDPG update throughput: the batched trainer's update (groups of G agents stacked, bmm LSTM) against
-a per-agent loop of plain nn.LSTM / nn.Linear modules (learned/ddpg/reference.py), in the same run.
+"""DDPG / FRSVG update throughput: the batched trainer's update (groups of G agents stacked, bmm LSTM)
+against a per-agent loop of plain nn.LSTM / nn.Linear modules (learned/ddpg/reference.py, DDPG's),
+in the same run. ``--agent frsvg`` times FRSVG's update (its 4-output actor, the stochastic policy,
+the fresh noise drawn from the agents' streams) beside the same DDPG loop.
 
 One update = critic and actor loss on B sequences of T steps per agent, backward, Adam step (the
 target pass included). Random data of the real shapes; sizes from the presets (``cpu``, ``paper``).
@@ -7,6 +9,7 @@ Prints updates per second for ``--agents`` agents (agent-updates/s divided by th
 ratio, the group-size sweep, and the peak resident memory of the process.
 
     python benchmarks/ddpg.py [--agents 100] [--preset cpu --preset paper] [--groups 1,5,10,20,100]
+    python benchmarks/ddpg.py --agent frsvg --preset cpu --groups 10,50
 """
 from __future__ import annotations
 
@@ -15,13 +18,16 @@ import resource
 import time
 from typing import Callable
 
+import numpy as np
 import torch
 
-from learned.ddpg import preset
+from learned import ddpg, frsvg
 from learned.ddpg.losses import ddpg_losses
 from learned.ddpg.nets import NetShape, init_nets
 from learned.ddpg.reference import RefActor, RefCritic, ref_losses
 from learned.ddpg.trainer import make_optimizer
+from learned.frsvg.losses import frsvg_losses
+from learned.rng import NOISE, AgentStreams
 
 #: (B sequences, T steps) per preset: cpu, its batch of 8 windows of 8 steps after a burn-in of 4;
 #: paper: Table 5's 2N = 40 sequences of 100 steps (whole episodes on a 25 × 25 world).
@@ -34,8 +40,8 @@ def _data(m: int, b: int, t: int, d: int) -> tuple[torch.Tensor, ...]:
             torch.randn(m, b, t, generator=g), torch.zeros(m, b, t), torch.ones(m, b, t))
 
 
-def batched_rate(shape: NetShape, cfg, m: int, group: int, b: int, t: int, repeat: int) -> float:
-    """Agent-updates per second of ``m`` agents in stacks of ``group``."""
+def batched_rate(shape: NetShape, cfg, m: int, group: int, b: int, t: int, repeat: int, agent: str = "ddpg") -> float:
+    """Agent-updates per second of ``m`` agents in stacks of ``group`` (``agent``: whose update)."""
     stacks = []
     for i in range(0, m, group):
         n = min(group, m - i)
@@ -43,11 +49,16 @@ def batched_rate(shape: NetShape, cfg, m: int, group: int, b: int, t: int, repea
         for p in list(a.values()) + list(c.values()):
             p.requires_grad_(True)
         at, ct = ({k: v.detach().clone() for k, v in x.items()} for x in (a, c))
-        stacks.append((a, c, at, ct, make_optimizer(a, c, cfg), _data(n, b, t, shape.obs_dim)))
+        stacks.append((a, c, at, ct, make_optimizer(a, c, cfg), _data(n, b, t, shape.obs_dim),
+                       AgentStreams(np.arange(i, i + n), NOISE)))
 
     def once() -> None:
-        for a, c, at, ct, opt, data in stacks:
-            lc, la = ddpg_losses(a, c, at, ct, shape, *data, cfg.gamma)
+        for a, c, at, ct, opt, data, streams in stacks:
+            if agent == "frsvg":
+                noise = frsvg.FRSVGAlgorithm(cfg).noise(streams, b, t, t)
+                lc, la = frsvg_losses(a, c, at, ct, shape, cfg, *data, *noise, np.zeros(len(streams.keys)))
+            else:
+                lc, la = ddpg_losses(a, c, at, ct, shape, *data, cfg.gamma)
             opt.zero_grad(set_to_none=True)
             (lc.sum() + la.sum()).backward()
             opt.step()
@@ -88,6 +99,7 @@ def reference_rate(shape: NetShape, cfg, m: int, b: int, t: int, repeat: int) ->
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agent", choices=("ddpg", "frsvg"), default="ddpg", help="whose batched update (default ddpg)")
     ap.add_argument("--agents", type=int, default=100)
     ap.add_argument("--preset", action="append", choices=sorted(SIZES), help="repeatable; default cpu and paper")
     ap.add_argument("--groups", default="1,5,10,20,50,100", help="group sizes to sweep (cpu preset)")
@@ -100,18 +112,19 @@ def main() -> None:
 
     print(f"load average {os.getloadavg()[0]:.1f} (CPU time of this process; one thread)")
     for name in a.preset or ["cpu", "paper"]:
-        cfg = preset(name)
+        cfg = (frsvg if a.agent == "frsvg" else ddpg).preset(name)
         shape = NetShape(40, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden)
+        own = NetShape(40, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden, 4 if a.agent == "frsvg" else 2)
         b, t = SIZES[name]
         m = a.agents if name == "cpu" else min(a.agents, a.paper_agents)
         groups = [int(g) for g in a.groups.split(",")] if name == "cpu" else [cfg.group_size]
         ref = reference_rate(shape, cfg, m, b, t, a.repeat if name == "cpu" else 1)
         print(f"[{name}] LSTM {cfg.lstm}, actor {cfg.actor_hidden}, B={b} sequences × T={t} steps, {m} agents timed")
-        print(f"  per-agent nn.LSTM loop: {ref:8.2f} agent-updates/s = {ref / a.agents:.4f} updates/s for "
+        print(f"  per-agent nn.LSTM loop (DDPG's update): {ref:8.2f} agent-updates/s = {ref / a.agents:.4f} updates/s for "
               f"{a.agents} agents ({1 / ref:.3f} s per agent-update)")
         for g in groups:
-            r = batched_rate(shape, cfg, m, min(g, m), b, t, a.repeat if name == "cpu" else 1)
-            print(f"  batched, groups of {g:3d}: {r:8.2f} agent-updates/s = {r / a.agents:.4f} updates/s for "
+            r = batched_rate(own, cfg, m, min(g, m), b, t, a.repeat if name == "cpu" else 1, a.agent)
+            print(f"  batched {a.agent}, groups of {g:3d}: {r:8.2f} agent-updates/s = {r / a.agents:.4f} updates/s for "
                   f"{a.agents} agents ({r / ref:.2f}× the loop)")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory {peak:.0f} MB")

@@ -35,6 +35,7 @@ def main() -> None:
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--save", default=None, metavar="PATH", help="torch.save the trained actors and curves here")
     a = ap.parse_args()
     torch.set_num_threads(1)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
@@ -61,6 +62,14 @@ def main() -> None:
               f"{np.mean(res.steps[res.steps > 0]):.1f}")
     print(f"exploration scale (σ) of the first / last episodes: {np.nanmean(res.epsilon[:, 0]):.3f} / "
           f"{np.nanmean(res.epsilon[:, -1]):.3f}; training success of the last 50 episodes {s[:, -50:].mean():.2f}")
+    goal = (np.asarray(res.world.goal[::-1]) + 0.5) * res.world.cell_size   # (x, y) = (col, row) + 0.5 cells
+    flown = [float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in res.rollout.paths]
+    left = [float(np.linalg.norm(p[-1] - goal)) for p in res.rollout.paths]
+    print(f"deterministic rollouts: median path flown {np.median(flown):.1f} m, median distance left to the goal "
+          f"{np.median(left):.1f} m (cell {res.world.cell_size:g} m)")
+    if a.save:
+        torch.save({"params": res.params, "shape": res.extra["shape"], "success": res.success, "steps": res.steps,
+                    "epsilon": res.epsilon, "config": res.config.to_dict()}, a.save)
     print(f"peak resident memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
