@@ -162,6 +162,8 @@ def test_update_noise_does_not_depend_on_the_trimmed_length():
     assert not torch.equal(long[0][:, :, :10], long[1])   # ν' and ν are fresh, different draws
     z = long[0].numpy().ravel()
     assert abs(z.mean()) < 0.25 and abs(z.std() - 1) < 0.25
+    ablation = FRSVGAlgorithm(preset("cpu", target_noise=False)).noise(AgentStreams(np.array([1, 2]), 6), 3, 10, 10)
+    assert not ablation[0].any() and torch.equal(ablation[1], long[1])   # ν' = 0, ν unchanged
 
 
 @pytest.mark.parametrize("bptt", ["episode", "window"])
@@ -202,7 +204,7 @@ def test_presets_read_fast_as_windows_from_the_stored_state():
 
 @pytest.mark.parametrize("kw", [{"log_std_min": 0.0}, {"log_std_init": float("inf")}, {"sigma_min": 0.0},
                                 {"log_std_min": float("nan")}, {"log_std_init": True}, {"lstm": -1},
-                                {"bptt": "truncated"}, {"tau": 0.0}, {"sigma_min": 2.0}])
+                                {"bptt": "truncated"}, {"tau": 0.0}, {"sigma_min": 2.0}, {"target_noise": 1}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         FRSVGConfig(**kw)

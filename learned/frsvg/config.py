@@ -38,6 +38,7 @@ class FRSVGConfig(ActorCriticConfig):
     bptt: BPTT = "window"                 # "fast": windows from the stored state (module docstring)
     log_std_init: float = 0.0             # offset of the log-σ outputs: σ ≈ 1 at initialisation
     log_std_min: float = math.log(0.05)   # σ ≥ 0.05 (Table 5's σ_min, as read here)
+    target_noise: bool = True             # RSVG(0)'s y with π'(h', ν'); False: ν' = 0 (an ablation, docs/frsvg.md)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -45,6 +46,8 @@ class FRSVGConfig(ActorCriticConfig):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
+        if not isinstance(self.target_noise, bool):
+            raise ParameterError(f"target_noise must be true or false, got {self.target_noise!r}")
         if not self.sigma_min > 0 or math.exp(self.log_std_min) > self.sigma_min * (1 + 1e-12):
             raise ParameterError(f"the σ floor exp(log_std_min) = {math.exp(self.log_std_min):.4g} must not exceed "
                                  f"the cap's end sigma_min = {self.sigma_min} (> 0)")

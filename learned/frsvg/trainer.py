@@ -52,9 +52,12 @@ class FRSVGAlgorithm(Algorithm):
         return StochasticPolicy(self.cfg, episodes_done)
 
     def noise(self, streams: AgentStreams, batch: int, steps: int, t: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Fresh ν' (M, B, t + 1, 2) and ν (M, B, t, 2), drawn for ``steps`` and cut to ``t``."""
+        """Fresh ν' (M, B, t + 1, 2) and ν (M, B, t, 2), drawn for ``steps`` and cut to ``t``
+        (ν' = 0 with ``target_noise = False``, drawn all the same)."""
         nxt = normals(streams, (batch, steps + 1, 2))
         now = normals(streams, (batch, steps, 2))
+        if not self.cfg.target_noise:
+            nxt = torch.zeros_like(nxt)
         return nxt[:, :, : t + 1].contiguous(), now[:, :, :t].contiguous()
 
 
