@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from continuous_agents import assert_cli_exits_2, assert_entry_stores_trainer_rollouts
 
 from learned.ddpg import DDPGConfig, preset, train_ddpg
 from learned.ddpg.losses import ddpg_losses
@@ -13,7 +14,6 @@ from learned.ddpg.reference import RefActor, RefCritic, ref_losses, stacked_grad
 from learned.ddpg.replay import SequenceReplay
 from learned.rewards import RewardConfig
 from worldgen.errors import ParameterError
-from worldgen.registry import load_world
 
 OPEN = "trap:size=12,traps=0,walls=0"
 SHAPE = NetShape(obs_dim=7, actor_hidden=(5, 6), lstm=4, critic_pre=(5,), critic_hidden=(6,))
@@ -163,22 +163,9 @@ config = { reward = "cumulative", reading = "potential", rs = "soft", episodes =
 
 
 def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
-    from evaluation.experiment import parse_experiment, validate
-    from evaluation.runner import run_experiment
-    from evaluation.store import Store
-
-    store = Store(tmp_path / "t.db")
-    exp = validate(parse_experiment(EXP, "ddpg.toml"))
-    summary = run_experiment(exp, store, jobs=1, show_progress=False)
-    assert summary.done_runs == 2 and summary.error_runs == 0
-    rows = sorted(store.runs(trajectories=True), key=lambda r: r["seed"])
     direct = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=8), [0, 1],
                         RewardConfig(model="cumulative", reading="potential", rs="soft"))
-    for k, r in enumerate(rows):
-        # the planner's rollout (through ContinuousAgentPlanner, re-checked by the harness) is the batched one
-        assert r["planner"] == "ddpg" and r["outcome"] == direct.rollout.outcomes[k].value
-        np.testing.assert_allclose(np.asarray(r["trajectory"])[: len(direct.rollout.paths[k]), :2],
-                                   direct.rollout.paths[k] / load_world(OPEN).cell_size, atol=1e-9)
+    exp = assert_entry_stores_trainer_rollouts(tmp_path, EXP, "ddpg", direct, OPEN)
     assert exp.cells()[0].entry.config()["resolved"]["preset"] == "cpu"
 
 
@@ -204,10 +191,4 @@ def test_cli_train_ddpg_end_to_end(tmp_path, capsys):
     ["--agent", "ddpg", "--bptt", "none"], ["--agent", "ddpg", "--batch-size", "0"],
 ])
 def test_cli_ddpg_bad_input_exits_2(argv, capsys):
-    from evaluation.cli.main import main
-
-    with pytest.raises(SystemExit) as exc:
-        raise SystemExit(main(["train", OPEN, *argv]))
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "error" in err and "Traceback" not in err
+    assert_cli_exits_2([OPEN, *argv], capsys)

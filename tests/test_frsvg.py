@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from continuous_agents import assert_cli_exits_2, assert_entry_stores_trainer_rollouts
 
 from learned.ddpg import DDPGConfig
 from learned.ddpg import preset as ddpg_preset
@@ -232,21 +233,9 @@ config = { reward = "cumulative", reading = "potential", rs = "hard", episodes =
 
 
 def test_backend_runs_an_experiment_entry_like_any_planner(tmp_path):
-    from evaluation.experiment import parse_experiment, validate
-    from evaluation.runner import run_experiment
-    from evaluation.store import Store
-
-    store = Store(tmp_path / "t.db")
-    exp = validate(parse_experiment(EXP, "frsvg.toml"))
-    summary = run_experiment(exp, store, jobs=1, show_progress=False)
-    assert summary.done_runs == 2 and summary.error_runs == 0
-    rows = sorted(store.runs(trajectories=True), key=lambda r: r["seed"])
     direct = train_frsvg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=8), [0, 1],
                          RewardConfig(model="cumulative", reading="potential", rs="hard"))
-    for k, r in enumerate(rows):
-        assert r["planner"] == "frsvg" and r["outcome"] == direct.rollout.outcomes[k].value
-        np.testing.assert_allclose(np.asarray(r["trajectory"])[: len(direct.rollout.paths[k]), :2],
-                                   direct.rollout.paths[k] / load_world(OPEN).cell_size, atol=1e-9)
+    exp = assert_entry_stores_trainer_rollouts(tmp_path, EXP, "frsvg", direct, OPEN)
     resolved = exp.cells()[0].entry.config()["resolved"]
     assert resolved["preset"] == "cpu" and resolved["frsvg"]["log_std_init"] == 0.0 and "frsvg_revision" in resolved
 
@@ -288,10 +277,4 @@ def test_cli_train_frsvg_end_to_end(tmp_path, capsys):
     ["--agent", "frsvg", "--eps-start", "0.5"], ["--agent", "frsvg", "--rs-reading", "entry", "--rs", "hard"],
 ])
 def test_cli_frsvg_bad_input_exits_2(argv, capsys):
-    from evaluation.cli.main import main
-
-    with pytest.raises(SystemExit) as exc:
-        raise SystemExit(main(["train", OPEN, *argv]))
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "error" in err and "Traceback" not in err
+    assert_cli_exits_2([OPEN, *argv], capsys)
