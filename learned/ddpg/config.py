@@ -16,7 +16,7 @@ the current observation), any ``lstm > 0`` the recurrent mode.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import numpy as np
 
@@ -34,8 +34,11 @@ def _positive_int(name: str, v: Any, allow_zero: bool = False) -> None:
 
 
 @dataclass(frozen=True)
-class DDPGConfig:
-    """Hyper-parameters of one DDPG agent; ``None`` fields are derived from the world."""
+class ActorCriticConfig:
+    """What every batched (recurrent) actor-critic agent of the shared trainer has (networks,
+    BPTT, replay, update schedule, Table 5's σ schedule, world settings); ``None`` fields are derived
+    from the world. :class:`DDPGConfig` reads the σ schedule as its exploration noise,
+    :class:`learned.frsvg.FRSVGConfig` as the cap on its policy's σ and adds the σ head's settings."""
 
     actor_hidden: tuple[int, ...] = (256, 256)   # FC layers before the LSTM (ReLU)
     lstm: int = 256                              # LSTM width; 0: feed-forward
@@ -53,10 +56,10 @@ class DDPGConfig:
     capacity: int | None = None                  # transitions per agent; None: N × 100000
     learning_starts: int | None = None           # lockstep steps before learning; None: batch size
     update_every: int = 1                        # environment steps between gradient updates
-    sigma_start: float = 1.0                     # Gaussian exploration noise in the normalised box [-1, 1]²
+    sigma_start: float = 1.0                     # Table 5's σ schedule: DDPG's noise σ, FRSVG's cap on its policy's σ
     sigma_min: float = 0.05
     sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
-    warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: noisy μ or uniform (SB3's)
+    warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: the exploring policy or uniform (SB3's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
     crash: Literal["end", "refuse"] = "end"
@@ -111,7 +114,7 @@ class DDPGConfig:
     def recurrent(self) -> bool:
         return self.lstm > 0
 
-    def resolved(self, world: World) -> "DDPGConfig":
+    def resolved(self, world: World) -> Self:
         """A copy with every ``None`` replaced by its world-derived default."""
         h, w = world.shape
         n = max(h, w)
@@ -121,10 +124,8 @@ class DDPGConfig:
                        sigma_episodes=self.sigma_episodes or self.episodes)
 
     def sigma(self, episodes_done: Any) -> Any:
-        """Exploration σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to
-        ``sigma_min`` over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
-        import numpy as np
-
+        """σ after ``episodes_done`` finished episodes: linear from ``sigma_start`` to ``sigma_min``
+        over ``sigma_episodes`` episodes (resolved config), then ``sigma_min``."""
         n = self.sigma_episodes or self.episodes
         frac = np.minimum(np.asarray(episodes_done, dtype=np.float64) / max(1, n - 1), 1.0)
         return self.sigma_start + (self.sigma_min - self.sigma_start) * frac
@@ -136,11 +137,17 @@ class DDPGConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
+    def from_dict(cls, d: dict[str, Any]) -> Self:
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
-            raise ParameterError(f"unknown DDPG config keys: {', '.join(sorted(unknown))}")
+            raise ParameterError(f"unknown {cls.__name__} keys: {', '.join(sorted(unknown))}")
         return cls(**d)
+
+
+@dataclass(frozen=True)
+class DDPGConfig(ActorCriticConfig):
+    """Hyper-parameters of one DDPG agent: the shared ones, the σ schedule read as its Gaussian
+    exploration noise (Table 5's σ 1.0 → 0.05)."""
 
 
 #: The named presets: config keys -> values over the defaults (docs/ddpg.md, "Presets").
@@ -153,8 +160,14 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+def named_preset(cls: type[ActorCriticConfig], presets: dict[str, dict[str, Any]], algo: str, name: str,
+                 **overrides: Any) -> Any:
+    """``cls`` of the preset ``name`` of ``presets`` with ``overrides`` on top; an unknown name is a ParameterError."""
+    if name not in presets:
+        raise ParameterError(f"unknown {algo} preset {name!r}; known: {', '.join(presets)}")
+    return cls(**{**presets[name], **overrides})
+
+
 def preset(name: str, **overrides: Any) -> DDPGConfig:
-    """The named preset with ``overrides`` on top; an unknown name is a ParameterError."""
-    if name not in PRESETS:
-        raise ParameterError(f"unknown DDPG preset {name!r}; known: {', '.join(PRESETS)}")
-    return DDPGConfig(**{**PRESETS[name], **overrides})
+    """The named DDPG preset with ``overrides`` on top; an unknown name is a ParameterError."""
+    return named_preset(DDPGConfig, PRESETS, "DDPG", name, **overrides)
