@@ -7,6 +7,11 @@
   (``TRAPBENCH_DATA``); see docs/cluster.md.
 - A task is one cell: its worker returns the cell's records and its own environment (host,
   versions, git revision, stored with the runs); the driver is the only writer of the store.
+- The driver keeps at most one cell in flight per worker thread and submits the next when one
+  ends (list scheduling, in the experiment's order). Cells submitted all at once are spread over
+  the workers by Dask's duration estimates, which it lacks for cells of distinct names: measured,
+  one of two workers then sat idle for 37 s twice while the other ran its queue (8 cells of
+  40-50 s: 1.62x instead of the 1.98x these cells allow).
 - A worker that dies mid-cell (killed, or a crash in native code) is restarted by its nanny and
   the scheduler runs the cell again elsewhere; a cell that has killed its worker more than
   ``distributed.scheduler.allowed-failures`` times (Dask's setting, 3 by default; the environment
@@ -20,6 +25,7 @@ from __future__ import annotations
 import functools
 import logging
 import uuid
+from collections import deque
 from typing import Any
 
 from worldgen.errors import ParameterError
@@ -66,9 +72,15 @@ class DaskExecutor:
             key = f"{cell.title} #{i}-{token}-{fetches[i]}"
             pending[client.submit(_run_cell_task, cell, seeds, plugins, key=key)] = i
 
+        waiting = deque(range(len(work)))
+
+        def fill() -> None:
+            slots = max(1, sum(client.nthreads().values()))
+            while waiting and len(pending) < slots:
+                submit(waiting.popleft())
+
         try:
-            for i in range(len(work)):
-                submit(i)
+            fill()
             max_fetches = int(dask.config.get("distributed.scheduler.allowed-failures")) + 1
             while pending:
                 try:
@@ -97,6 +109,7 @@ class DaskExecutor:
                         recs, env = error_records(*work[i], exc), None
                     f.release()
                     done(i, recs, env)
+                fill()
         except BaseException:
             client.cancel(list(pending), force=True)
             raise

@@ -44,6 +44,8 @@ config = { reward = "cumulative", episodes = 30 }
 """
 
 _TIMING = {"time_s", "wall_s", "started_at", "finished_at", "train_wall_s", "host", "git_rev", "versions", "experiment"}
+#: timings inside a run's stats (OMPL's and APF's setup / solve / simplify times, training throughput)
+_STATS_TIMING = ("_time_s", "_per_s_batch")
 
 
 def _rows(store: Store) -> dict[str, dict]:
@@ -51,6 +53,7 @@ def _rows(store: Store) -> dict[str, dict]:
     out = {}
     for r in rows:
         r = {k: v for k, v in r.items() if k not in _TIMING}
+        r["stats"] = {k: v for k, v in (r["stats"] or {}).items() if not k.endswith(_STATS_TIMING)}
         r["trajectory"] = np.asarray(r["trajectory"]).tolist()
         out[r["run_key"]] = r
     return out
