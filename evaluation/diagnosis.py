@@ -10,7 +10,9 @@ For a world and a learned row's settings (reward configuration, crash mode, step
 Both are cached per process: a report asks for the same (world, settings) many times.
 :func:`evidence_section` puts them in a report beside each grid-MDP learned row, with the row's
 positive control (the same learner and agent settings with the traditional reward, when the
-experiment has it), how many agents found the goal in training, and a one-line reading.
+experiment has it), how many agents found the goal in training, which weights the row's outcome
+is of and how many agents the final weights bring to the goal (:func:`final_weights_reached`),
+and a one-line reading.
 """
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import functools
 import math
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from learned.optimum import Optimum, solve
 from learned.reach import Reach, reach_probability
@@ -86,6 +90,7 @@ class RowSettings:
     start: str
     episodes: int
     agent: tuple[tuple[str, str], ...]
+    keep: str = "final"
 
 
 def row_settings(entry: Any) -> RowSettings | None:
@@ -106,7 +111,21 @@ def row_settings(entry: Any) -> RowSettings | None:
         return None
     key = tuple((f.name, repr(getattr(agent, f.name))) for f in fields(agent))
     return RowSettings(reward, agent.crash, agent.step_cap, getattr(agent, "start", "fixed"), int(agent.episodes),
-                       (("algo", entry.name), *key))
+                       (("algo", entry.name), *key), getattr(agent, "keep", "final"))
+
+
+def final_weights_reached(store: Any, runs: list[dict[str, Any]]) -> tuple[int, int] | None:
+    """(agents whose greedy rollout after their last training episode reached the goal, agents with
+    such an evaluation), read from the stored ``greedy`` curves; None when no run has one.
+
+    Under ``keep = best`` a run's outcome is that of the first snapshot that reached the goal
+    greedily, and that evaluation is the same deterministic rollout from the world's start as the
+    scored one, so the stored outcome counts agents that reached at *any* evaluation; this counts
+    those whose final weights still do (the paper's agents are their final weights)."""
+    curves = store.curves(r["run_key"] for r in runs)
+    last = [c["greedy"][-1] for c in curves.values() if "greedy" in c and len(c["greedy"])]
+    last = [v for v in last if not np.isnan(v)]
+    return (int(sum(v > 0.5 for v in last)), len(last)) if last else None
 
 
 def control_of(entry: Any, settings: dict[str, RowSettings | None], entries: list[Any]) -> Any | None:
@@ -153,11 +172,17 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
              "count, the outcome of the exact optimum under the row's reward (value iteration on the grid MDP, "
              "its greedy path scored like an agent's; docs/optimum.md), the exact probability that the ε = 1 "
              "random walk finds the goal in one training episode under the row's crash mode, step cap and "
-             "start mode, and how many agents ended at least one training episode at the goal.")
+             "start mode, and how many agents ended at least one training episode at the goal. "
+             "*Kept*: which weights the row's outcome is of — `final` (the weights after the last episode, as "
+             "the paper's agents) or `best` (SB3 EvalCallback's rule: the first snapshot that reached the goal "
+             "greedily during training). A `best` row's outcome is scored by the same deterministic rollout from "
+             "the world's start as the evaluations that chose the snapshot, so its *reached* counts the agents "
+             "that reached at any evaluation; *final weights reached* counts those whose greedy rollout after "
+             "the last training episode still reached (from the stored greedy curve; — where there is none).")
     L.append("")
-    L.append("| agent | world | reached | trapped | control reached | exact optimum | ε = 1 reach / episode | "
-             "found the goal in training | reading |")
-    L.append("|---|---|---|---|---|---|---|---|---|")
+    L.append("| agent | world | reached | trapped | kept | final weights reached | control reached | exact optimum | "
+             "ε = 1 reach / episode | found the goal in training | reading |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
 
     def ok(label: str, w: str) -> list[dict[str, Any]]:
         return [r for r in by.get((label, w), []) if r["status"] == "ok"]
@@ -183,8 +208,12 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             opt = cols.optimum
             opt_s = f"{cols.outcome.value} ({opt.moves} moves)"
             found_s = "—" if found is None else f"{found}/{n}"
+            fin = final_weights_reached(store, rs)
+            fin_s = "—" if fin is None else f"{fin[0]}/{fin[1]}"
             line = reading_line(cols.outcome, found, n, cols.reach.probability, s.episodes, control, reached, trapped)
-            L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {ctrl_s} | {opt_s} | "
+            if s.keep == "best" and fin is not None and fin[0] < fin[1]:
+                line += f"; by the final weights {fin[1] - fin[0]}/{fin[1]} do not reach"
+            L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {s.keep} | {fin_s} | {ctrl_s} | {opt_s} | "
                      f"{cols.reach.probability:.2g} | {found_s} | {line} |")
     L.append("")
     L.append(f"Readings, in this order: *trap made by the reward* when the exact optimum does not reach; "

@@ -116,7 +116,7 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
                                                for lv in sweep.levels if sweep.worlds_at(pn, lv)]
     _outcome_tables(L, labels, worlds, by, wide=sweep is None)
     _short_reasons(L, entries, worlds, by)
-    _paper_table6(L, entries, by)
+    _paper_table6(L, entries, by, store)
     if sweep is None:
         _rate_figure(L, labels, worlds, by, fig_dir, out.parent)
     _metric_tables(L, labels, worlds, by)
@@ -280,7 +280,7 @@ def _follows_table6_protocol(e: Entry, by: Any) -> tuple[bool, str]:
     return not why, ", ".join(why)
 
 
-def _paper_table6(L: list[str], entries: list[Entry], by: Any) -> None:
+def _paper_table6(L: list[str], entries: list[Entry], by: Any, store: Store) -> None:
     rows = [e for e in entries if e.paper]
     if not rows:
         return
@@ -315,6 +315,44 @@ def _paper_table6(L: list[str], entries: list[Entry], by: Any) -> None:
     if matching < len(rows):
         L.append("Rows that do not follow it (fewer agents, shorter training) are shown for orientation only: "
                  "a difference there says nothing about the paper.")
+    L.append("")
+    _paper_table6_final(L, rows, by, store)
+
+
+def _paper_table6_final(L: list[str], rows: list[Entry], by: Any, store: Store) -> None:
+    """For rows that kept each agent's best greedy snapshot: the share of agents whose *final* weights
+    do not reach the goal, beside the paper's trapped rate (the paper's agents are final weights)."""
+    from .diagnosis import final_weights_reached, row_settings
+
+    best = [e for e in rows if (st := row_settings(e)) is not None and st.keep == "best"]
+    if not best:
+        return
+    L.append("Rows above that kept each agent's best greedy snapshot (`keep = best`) score that snapshot, the "
+             "first that reached the goal greedily during training: their trapped rate counts only agents that "
+             "never reached at any evaluation. The paper's agents are their final weights, so here are the same "
+             "rows by their final weights (greedy rollout after the last training episode, from the stored "
+             "greedy curve; not reached = trapped or crashed, which that curve does not tell apart):")
+    L.append("")
+    L.append("| ours, final weights not reached | paper row (trapped) | " +
+             " | ".join(f"{w} ours | {w} paper" for w in PAPER_TABLE6_WORLDS) + " |")
+    L.append("|---|---|" + "---|---|" * len(PAPER_TABLE6_WORLDS))
+    for e in best:
+        paper = PAPER_TABLE6.get(e.paper)
+        cells = []
+        for i, w in enumerate(PAPER_TABLE6_WORLDS):
+            fin = final_weights_reached(store, _ok(by.get((e.label, w), [])))
+            if fin is None:
+                ours = "—"
+            else:
+                iv = wilson(fin[1] - fin[0], fin[1])
+                ours = f"{_pct(iv)} (n={iv.n})"
+            if paper is None:
+                theirs = "—"
+            else:
+                piv = wilson(round(paper[i] * PAPER_TABLE6_N / 100), PAPER_TABLE6_N)
+                theirs = f"{paper[i]}% [{100 * piv.lo:.0f}, {100 * piv.hi:.0f}]"
+            cells += [ours, theirs]
+        L.append(f"| {e.label} | {e.paper if paper else e.paper + ' (not in Table 6)'} | " + " | ".join(cells) + " |")
     L.append("")
 
 

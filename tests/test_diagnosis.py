@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 import eval_plugin
-from evaluation.diagnosis import control_of, exact_columns, reading_line, row_settings
+import numpy as np
+
+from evaluation.diagnosis import control_of, exact_columns, final_weights_reached, reading_line, row_settings
 from evaluation.experiment import parse_experiment, validate
 from evaluation.report import write_report
 from evaluation.runner import run_experiment
@@ -60,6 +62,11 @@ label = "q potential, crash ends"
 agents = 2
 config = { reward = "cumulative", reading = "potential", episodes = 30 }
 [[agent]]
+algo = "qlearning"
+label = "q traditional, best kept"
+agents = 2
+config = { reward = "traditional", episodes = 30, crash = "refuse", step_cap = "HW", eval_every = 5, keep = "best" }
+[[agent]]
 algo = "evaltest-toy"
 label = "toy"
 agents = 2
@@ -71,7 +78,8 @@ def test_control_is_the_same_learner_and_settings_with_the_traditional_reward():
     exp = validate(parse_experiment(EXP, "diag.toml"))
     entries = [e for e in exp.entries if e.kind == "agent"]
     settings = {e.label: row_settings(e) for e in entries}
-    trad, lit, pot, toy = entries
+    trad, lit, pot, best, toy = entries
+    assert settings["q traditional, best kept"].keep == "best" and settings["q traditional"].keep == "final"
     assert settings["toy"] is None                       # not a grid-MDP backend: no exact columns
     assert settings["q literal"].crash == "refuse" and settings["q literal"].step_cap == "HW"
     assert control_of(lit, settings, entries) is trad
@@ -87,9 +95,33 @@ def test_report_section(tmp_path: Path):
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
             for line in text.split("## What the trapped agents are evidence of")[1].splitlines()
             if line.startswith("| q ")}
-    assert set(rows) == {"q traditional", "q literal", "q potential, crash ends"}
+    assert set(rows) == {"q traditional", "q literal", "q potential, crash ends", "q traditional, best kept"}
     lit = rows["q literal"]
-    assert lit[5].startswith("trapped") and lit[8].startswith("trap made by the reward")
-    assert lit[4].endswith("/2") and rows["q traditional"][4] == "this row"
-    assert rows["q potential, crash ends"][4] == "—" and rows["q potential, crash ends"][5].startswith("reached")
+    assert lit[7].startswith("trapped") and lit[10].startswith("trap made by the reward")
+    assert lit[6].endswith("/2") and rows["q traditional"][6] == "this row"
+    assert rows["q potential, crash ends"][6] == "—" and rows["q potential, crash ends"][7].startswith("reached")
+    # kept weights, and the final weights' greedy outcome where a greedy curve was stored
+    assert lit[4] == "final" and lit[5] == "—"
+    best = rows["q traditional, best kept"]
+    runs = [r for r in store.runs() if r["label"] == "q traditional, best kept"]
+    last = [c["greedy"][-1] for c in store.curves(r["run_key"] for r in runs).values()]
+    assert best[4] == "best" and best[5] == f"{int(np.sum(np.asarray(last) == 1.0))}/2"
     assert eval_plugin is not None
+
+
+class _Curves:
+    def __init__(self, curves):
+        self._c = curves
+
+    def curves(self, keys):
+        return {k: self._c[k] for k in keys if k in self._c}
+
+
+def test_final_weights_reached_reads_the_last_greedy_evaluation():
+    nan = np.nan
+    store = _Curves({"a": {"greedy": np.array([nan, 1.0, nan, 0.0])},     # reached once, not at the end
+                     "b": {"greedy": np.array([nan, 0.0, nan, 1.0])},     # reaches at the end
+                     "c": {"greedy": np.array([1.0, nan, nan, nan])},     # no evaluation after the last episode
+                     "d": {"success": np.array([1.0, 1.0])}})             # no greedy curve
+    assert final_weights_reached(store, [{"run_key": k} for k in "abcd"]) == (1, 2)
+    assert final_weights_reached(store, [{"run_key": "c"}, {"run_key": "d"}]) is None
