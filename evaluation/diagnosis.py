@@ -91,6 +91,7 @@ class RowSettings:
     episodes: int
     agent: tuple[tuple[str, str], ...]
     keep: str = "final"
+    converge: tuple[str, int, float] = ("training", 20, 0.8)   # rule, window, threshold
 
 
 def row_settings(entry: Any) -> RowSettings | None:
@@ -111,7 +112,25 @@ def row_settings(entry: Any) -> RowSettings | None:
         return None
     key = tuple((f.name, repr(getattr(agent, f.name))) for f in fields(agent))
     return RowSettings(reward, agent.crash, agent.step_cap, getattr(agent, "start", "fixed"), int(agent.episodes),
-                       (("algo", entry.name), *key), getattr(agent, "keep", "final"))
+                       (("algo", entry.name), *key), getattr(agent, "keep", "final"),
+                       (getattr(agent, "converge_on", "training"), int(getattr(agent, "converge_window", 20)),
+                        float(getattr(agent, "converge_threshold", 0.8))))
+
+
+def training_rule_episodes(store: Any, runs: list[dict[str, Any]], window: int, threshold: float) -> list[int | None]:
+    """Episodes to converge of each run on its stored training-success curve
+    (:func:`learned.metrics.episodes_to_converge`: the moving average over ``window`` episodes reaches
+    ``threshold`` and stays there), None where it never does or no curve is stored — whatever rule
+    the run's own config used, so rows trained under the greedy rule compare with the others."""
+    from learned.metrics import episodes_to_converge
+
+    curves = store.curves(r["run_key"] for r in runs)
+    out: list[int | None] = []
+    for r in runs:
+        c = curves.get(r["run_key"])
+        e = -1 if c is None else int(episodes_to_converge(c["success"], window, threshold)[0])
+        out.append(None if e < 0 else e)
+    return out
 
 
 def final_weights_reached(store: Any, runs: list[dict[str, Any]]) -> tuple[int, int] | None:

@@ -123,7 +123,7 @@ def write_report(store: Store, name: str, out: str | os.PathLike[str]) -> Path:
     agents = [e for e in entries if e.kind == "agent"]
     if agents:
         _training_tables(L, store, agents, worlds, by)
-        _efficiency(L, agents, worlds, by)
+        _efficiency(L, store, agents, worlds, by)
         from .diagnosis import evidence_section
 
         evidence_section(L, store, agents, worlds, by)
@@ -426,10 +426,14 @@ def _metric_tables(L: list[str], labels: list[str], worlds: list[str], by: Any) 
 def _training_tables(L: list[str], store: Store, agents: list[Entry], worlds: list[str], by: Any) -> None:
     L.append("## Training")
     L.append("")
-    L.append("| agent | world | agents | found the goal in training | training episodes at the goal | converged | "
-             "episodes to converge, mean | IQM | env steps, mean | train wall time / agent |")
+    from .diagnosis import row_settings
+
+    L.append("| agent | world | agents | found the goal in training | training episodes at the goal | converged "
+             "(rule) | episodes to converge, mean | IQM | env steps, mean | train wall time / agent |")
     L.append("|---|---|---|---|---|---|---|---|---|---|")
     for e in agents:
+        st = row_settings(e)
+        rule = f" ({st.converge[0]})" if st is not None else ""
         for w in worlds:
             ok = _ok(by.get((e.label, w), []))
             if not ok:
@@ -440,36 +444,56 @@ def _training_tables(L: list[str], store: Store, agents: list[Entry], worlds: li
             at_goal_s = f"{at_goal} of {episodes} ({100 * at_goal / episodes:.2f}%)" if episodes else "—"
             conv = [r["episodes_to_converge"] for r in ok if r["episodes_to_converge"] is not None]
             L.append(f"| {e.label} | {w} | {len(ok)} | {found}/{len(ok)} | {at_goal_s} | "
-                     f"{_pct(wilson(len(conv), len(ok)))} | "
+                     f"{_pct(wilson(len(conv), len(ok)))}{rule} | "
                      f"{_metric(conv, 'mean')} | {_metric(conv, 'iqm')} | "
                      f"{_metric([r['env_steps'] for r in ok], 'mean')} | "
                      f"{_metric([r['train_wall_s'] for r in ok], 'mean', True)} |")
     L.append("")
     L.append("Found the goal in training: agents with at least one training episode that ended at the goal "
              "(exploration included); an agent that never found it cannot have learned to reach it. "
-             "Episodes to converge: the first episode after which the moving average of episode success "
-             "reaches the agent config's threshold and stays there; means are over the agents that converged.")
+             "Episodes to converge, by the row's own rule: *training*, the first episode after which the moving "
+             "average of training-episode success reaches the agent config's threshold and stays there; "
+             "*greedy*, the first greedy evaluation from which every later one, the last included, reached the "
+             "goal. Means are over the agents that converged.")
     L.append("")
 
 
-def _censored_episodes(rs: list[dict[str, Any]]) -> np.ndarray:
-    """Episodes to converge, an agent that never converged counted at its full training budget."""
-    return np.array([r["episodes_to_converge"] if r["episodes_to_converge"] is not None else
-                     (r["train_episodes"] or np.nan) for r in rs], dtype=float)
+def _censored_episodes(rs: list[dict[str, Any]], conv: list[int | None]) -> np.ndarray:
+    """Episodes to converge ``conv`` of the runs ``rs``, an agent that never converged counted at its
+    full training budget."""
+    return np.array([c if c is not None else (r["train_episodes"] or np.nan) for r, c in zip(rs, conv)], dtype=float)
 
 
-def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -> None:
+def _training_rule(store: Store, e: Entry, rs: list[dict[str, Any]]) -> list[int | None]:
+    """Episodes to converge of the runs ``rs`` of entry ``e`` on the training-success curve: the stored
+    values where the entry's own rule is that one, else recomputed from the stored curves."""
+    from .diagnosis import row_settings, training_rule_episodes
+
+    st = row_settings(e)
+    if st is None or st.converge[0] == "training":
+        return [r["episodes_to_converge"] for r in rs]
+    return training_rule_episodes(store, rs, st.converge[1], st.converge[2])
+
+
+def _efficiency(L: list[str], store: Store, agents: list[Entry], worlds: list[str], by: Any) -> None:
+    from .diagnosis import row_settings
+
     def rest(e: Entry) -> dict[str, Any]:
         """The entry's settings other than the reward model and its reading (what must match)."""
         return {k: v for k, v in e.params.items() if k not in ("reward", "reading")}
 
-    pairs = []
-    for a in agents:
-        if str(a.params.get("reward", "")).startswith("traditional"):
-            for b in agents:
-                if b.name == a.name and str(b.params.get("reward", "")).startswith("cumulative") and \
-                        rest(b) == rest(a):
-                    pairs.append((a, b))
+    def paired(a: Entry, b: Entry) -> bool:
+        """Whether cumulative ``b`` (without RS) is traditional ``a`` with only the reward changed: the
+        grid agents' resolved settings (named settings and defaults applied) must match, the others'
+        entry parameters."""
+        sa, sb = row_settings(a), row_settings(b)
+        if sa is not None and sb is not None:
+            return (sa.agent == sb.agent and sa.reward.model == "traditional" and sb.reward.model == "cumulative"
+                    and sb.reward.rs == "none")
+        return (str(a.params.get("reward", "")).startswith("traditional") and
+                str(b.params.get("reward", "")).startswith("cumulative") and rest(b) == rest(a))
+
+    pairs = [(a, b) for a in agents for b in agents if b.name == a.name and a is not b and paired(a, b)]
     if not pairs:
         return
     L.append("## Training efficiency: traditional versus cumulative reward")
@@ -481,7 +505,9 @@ def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -
              "(the two readings of the paper's percentage), with bootstrap 95 % intervals (agents resampled "
              "within each group). E is a lower bound wherever some agents did not "
              "converge; where one group never converged (E = its budget), the true difference is larger than "
-             "shown.")
+             "shown. Episodes to converge are read on the training curve for every row (the moving average "
+             "of training success reaches the row's threshold and stays there), also for rows whose own rule "
+             "is the greedy-evaluation one (recomputed from their stored curves).")
     L.append("")
     L.append("| traditional | cumulative | world | converged (trad. / cum.) | E traditional | E cumulative | "
              "fewer episodes | efficiency gain | paper |")
@@ -490,12 +516,13 @@ def _efficiency(L: list[str], agents: list[Entry], worlds: list[str], by: Any) -
     for a, b in pairs:
         for w in worlds:
             oa, ob = _ok(by.get((a.label, w), [])), _ok(by.get((b.label, w), []))
-            ta, tb = _censored_episodes(oa), _censored_episodes(ob)
+            ca, cb = _training_rule(store, a, oa), _training_rule(store, b, ob)
+            ta, tb = _censored_episodes(oa, ca), _censored_episodes(ob, cb)
             ta, tb = ta[np.isfinite(ta)], tb[np.isfinite(tb)]
             if not len(ta) or not len(tb):
                 continue
-            na = sum(r["episodes_to_converge"] is not None for r in oa)
-            nb = sum(r["episodes_to_converge"] is not None for r in ob)
+            na = sum(c is not None for c in ca)
+            nb = sum(c is not None for c in cb)
             conv = f"{na}/{len(oa)} / {nb}/{len(ob)}"
             if na == 0 and nb == 0:
                 L.append(f"| {a.label} | {b.label} | {w} | {conv} | not measurable: no agent converged in "

@@ -9,7 +9,8 @@ import pytest
 import eval_plugin
 import numpy as np
 
-from evaluation.diagnosis import control_of, exact_columns, final_weights_reached, reading_line, row_settings
+from evaluation.diagnosis import (control_of, exact_columns, final_weights_reached, reading_line, row_settings,
+                                  training_rule_episodes)
 from evaluation.experiment import parse_experiment, validate
 from evaluation.report import write_report
 from evaluation.runner import run_experiment
@@ -125,3 +126,12 @@ def test_final_weights_reached_reads_the_last_greedy_evaluation():
                      "d": {"success": np.array([1.0, 1.0])}})             # no greedy curve
     assert final_weights_reached(store, [{"run_key": k} for k in "abcd"]) == (1, 2)
     assert final_weights_reached(store, [{"run_key": "c"}, {"run_key": "d"}]) is None
+
+
+def test_training_rule_episodes_from_the_stored_success_curve():
+    # 5 failures then 25 successes: the 20-episode average first reaches 0.8 over episodes 2..21
+    # (16 successes of 20) and stays there, so the agent converged at episode 21
+    store = _Curves({"a": {"success": np.r_[np.zeros(5), np.ones(25)]},
+                     "b": {"success": np.r_[np.ones(25), np.zeros(5)]}})   # falls off at the end: never
+    assert training_rule_episodes(store, [{"run_key": "a"}, {"run_key": "b"}, {"run_key": "x"}], 20, 0.8) == \
+        [21, None, None]
