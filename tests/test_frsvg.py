@@ -4,6 +4,7 @@ batch-mates, determinism, bad configs, the harness backend and the CLI."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -34,12 +35,19 @@ CFG = FRSVGConfig(gamma=0.9, log_std_init=0.1, log_std_min=-0.2, sigma_start=mat
 EPISODES = np.array([0, 2, 7])
 
 
-def ref_policy(raw: torch.Tensor, nu: torch.Tensor, cfg: FRSVGConfig, episodes: int) -> torch.Tensor:
-    """a = tanh(μ + σ ν), σ = exp(clamp(raw log σ + init, min, ln cap)), cap linear in the episodes."""
+def ref_policy(raw: torch.Tensor, nu: torch.Tensor, cfg: FRSVGConfig, episodes: int
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """a = tanh(μ + σ ν), σ = exp(clamp(raw log σ + init, min, ln cap)), cap linear in the episodes;
+    and the per-step actor-loss penalty λ ½ mean μ² + α log π(a|h) (the Normal's log-density of the
+    pre-squash sample minus Σ ln(1 − a² + 1e-6))."""
     frac = min(episodes / (cfg.sigma_episodes - 1), 1.0)
     cap = math.log(cfg.sigma_start + (cfg.sigma_min - cfg.sigma_start) * frac)
-    log_std = torch.clamp(raw[..., 2:] + cfg.log_std_init, cfg.log_std_min, cap)
-    return torch.tanh(raw[..., :2] + torch.exp(log_std) * nu)
+    mu = raw[..., :2]
+    std = torch.exp(torch.clamp(raw[..., 2:] + cfg.log_std_init, cfg.log_std_min, cap))
+    u = mu + std * nu
+    a = torch.tanh(u)
+    logp = torch.distributions.Normal(mu, std).log_prob(u).sum(-1) - torch.log(1 - a ** 2 + 1e-6).sum(-1)
+    return a, cfg.mu_penalty * (mu[..., 0] ** 2 + mu[..., 1] ** 2) / 4 + cfg.entropy_coef * logp
 
 
 def run(fn, obs, state, split):
@@ -55,15 +63,15 @@ def ref_losses(a, c, at, ct, cfg, episodes, obs, act, rew, term, train, nu_next,
     t = act.shape[1]
     sa, sc = states
     with torch.no_grad():
-        a_next = ref_policy(run(at.raw, obs, sa, 0), nu_next, cfg, episodes)
+        a_next = ref_policy(run(at.raw, obs, sa, 0), nu_next, cfg, episodes)[0]
         y = rew + cfg.gamma * (1 - term) * ct.head(run(ct.history, obs, sc, 0)[:, 1:], a_next[:, 1:])
     z = run(c.history, obs[:, :t], sc, split)
-    a_pi = ref_policy(run(a.raw, obs[:, :t], sa, split), nu, cfg, episodes)
+    a_pi, penalty = ref_policy(run(a.raw, obs[:, :t], sa, split), nu, cfg, episodes)
     n = train.sum().clamp(min=1)
     lc = (train * (c.head(z, act) - y) ** 2).sum() / n
     for p in c.parameters():
         p.requires_grad_(False)
-    la = -(train * c.head(z.detach(), a_pi)).sum() / n
+    la = (train * (penalty - c.head(z.detach(), a_pi))).sum() / n
     for p in c.parameters():
         p.requires_grad_(True)
     return lc, la
@@ -89,8 +97,14 @@ def _nets(shape):
     return online, target
 
 
+#: The optional actor-loss terms (docs/frsvg.md): none (RSVG(0)), the μ penalty, the entropy bonus, both.
+OPTIONS = [{}, {"mu_penalty": 0.3}, {"entropy_coef": 0.05}, {"mu_penalty": 0.3, "entropy_coef": 0.05}]
+
+
+@pytest.mark.parametrize("options", OPTIONS)
 @pytest.mark.parametrize("shape,split,stored", [(SHAPE, 0, False), (SHAPE, 3, True), (FF, 0, False)])
-def test_losses_and_gradients_match_plain_reference(shape, split, stored):
+def test_losses_and_gradients_match_plain_reference(shape, split, stored, options):
+    cfg = replace(CFG, **options)
     m, b, t = 3, 4, 7
     online, target = _nets(shape)
     obs, act, rew, term, train, nu_next, nu = _batch(m, b, t, shape.obs_dim, 0)
@@ -99,18 +113,18 @@ def test_losses_and_gradients_match_plain_reference(shape, split, stored):
         g = torch.Generator().manual_seed(1)
         states = tuple((torch.randn(m, b, shape.lstm, generator=g), torch.randn(m, b, shape.lstm, generator=g))
                        for _ in range(2))
-    raw = actor_raw(online[0], shape, obs)[0][..., 2:] + CFG.log_std_init
+    raw = actor_raw(online[0], shape, obs)[0][..., 2:] + cfg.log_std_init
     cap = torch.tensor([0.3, 0.1, -0.1]).reshape(3, 1, 1, 1)
-    assert (raw < CFG.log_std_min).any() and (raw > cap).any()   # both sides of the clamp are exercised
-    assert ((raw > CFG.log_std_min) & (raw < cap)).any()
-    lc, la = frsvg_losses(*online, *target, shape, CFG, obs, act, rew, term, train, nu_next, nu, EPISODES, states,
+    assert (raw < cfg.log_std_min).any() and (raw > cap).any()   # both sides of the clamp are exercised
+    assert ((raw > cfg.log_std_min) & (raw < cap)).any()
+    lc, la = frsvg_losses(*online, *target, shape, cfg, obs, act, rew, term, train, nu_next, nu, EPISODES, states,
                           split)
     (lc.sum() + la.sum()).backward()
     for k in range(m):
         a, c = RefActor(online[0], shape, k), RefCritic(online[1], shape, k)
         at, ct = RefActor(target[0], shape, k), RefCritic(target[1], shape, k)
         sk = tuple(None if s is None else (s[0][k][None].contiguous(), s[1][k][None].contiguous()) for s in states)
-        rc, ra = ref_losses(a, c, at, ct, CFG, int(EPISODES[k]), obs[k], act[k], rew[k], term[k], train[k],
+        rc, ra = ref_losses(a, c, at, ct, cfg, int(EPISODES[k]), obs[k], act[k], rew[k], term[k], train[k],
                             nu_next[k], nu[k], sk, split)
         assert torch.allclose(lc[k], rc, rtol=1e-5, atol=1e-6) and torch.allclose(la[k], ra, rtol=1e-5, atol=1e-6)
         (rc + ra).backward()
@@ -121,6 +135,23 @@ def test_losses_and_gradients_match_plain_reference(shape, split, stored):
                 got, want = net[stacked_name(name)].grad[k], stacked_grad(name, p.grad)
                 assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (name, (got - want).abs().max())
     assert online[0]["out.w"].grad[:, :, 2:].abs().max() > 0   # the policy gradient reaches σ's outputs
+    if options:   # the option changes the actor loss, not the critic loss
+        plain = frsvg_losses(*online, *target, shape, CFG, obs, act, rew, term, train, nu_next, nu, EPISODES, states,
+                             split)
+        assert torch.equal(plain[0], lc) and not torch.allclose(plain[1], la)
+
+
+def test_mu_penalty_is_half_the_mean_square_of_the_pre_squash_mean():
+    """The μ penalty adds λ ½ (μ_v² + μ_ϑ²) / 2, averaged over the trained steps, to RSVG(0)'s actor loss."""
+    online, target = _nets(SHAPE)
+    obs, act, rew, term, train, nu_next, nu = _batch(3, 4, 6, SHAPE.obs_dim, 5)
+    lam = 0.5
+    base = frsvg_losses(*online, *target, SHAPE, CFG, obs, act, rew, term, train, 0 * nu_next, 0 * nu, EPISODES)[1]
+    got = frsvg_losses(*online, *target, SHAPE, replace(CFG, mu_penalty=lam), obs, act, rew, term, train,
+                       0 * nu_next, 0 * nu, EPISODES)[1]
+    mu = actor_raw(online[0], SHAPE, obs[:, :, :6])[0][..., :2]
+    want = base + lam * 0.5 * ((train * (mu ** 2).mean(-1)).sum(dim=(1, 2)) / train.sum(dim=(1, 2)))
+    assert torch.allclose(got, want, rtol=1e-5, atol=1e-6)
 
 
 def test_zero_noise_is_ddpg_on_the_mean_action():
@@ -152,6 +183,11 @@ def test_mean_action_and_exploring_sample():
     want = np.tanh(raw[:, :2].detach().numpy().astype(np.float64) + sigma * nu)
     np.testing.assert_allclose(got, want, rtol=1e-6)
     assert np.all(np.abs(got) < 1)
+    after = FRSVGAlgorithm(preset("cpu", explore_noise="after").resolved(load_world(OPEN)))
+    got = after.explore(raw, done, AgentStreams(np.array([7, 8]), EXPLORE))
+    want = np.clip(np.tanh(raw[:, :2].detach().numpy().astype(np.float64)) + sigma * nu, -1, 1)
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    np.testing.assert_allclose(after.scale(raw, done), scale)   # the same σ(h), only where the noise goes differs
 
 
 def test_update_noise_does_not_depend_on_the_trimmed_length():
@@ -205,7 +241,9 @@ def test_presets_read_fast_as_windows_from_the_stored_state():
 
 @pytest.mark.parametrize("kw", [{"log_std_min": 0.0}, {"log_std_init": float("inf")}, {"sigma_min": 0.0},
                                 {"log_std_min": float("nan")}, {"log_std_init": True}, {"lstm": -1},
-                                {"bptt": "truncated"}, {"tau": 0.0}, {"sigma_min": 2.0}, {"target_noise": 1}])
+                                {"bptt": "truncated"}, {"tau": 0.0}, {"sigma_min": 2.0}, {"target_noise": 1},
+                                {"mu_penalty": -1e-3}, {"mu_penalty": float("nan")}, {"mu_penalty": True},
+                                {"entropy_coef": -0.1}, {"entropy_coef": float("inf")}, {"explore_noise": "before"}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         FRSVGConfig(**kw)

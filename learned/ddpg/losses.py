@@ -17,6 +17,9 @@ through detached parameters and the critic loss sees no online actor.
 
 With a stochastic policy a = π(h, ν) (FRSVG, RSVG(0)) the target reads π'(h_{t+1}, ν'_{t+1}) and
 the actor loss Q(h_t, π(h_t, ν_t)), each with its own given noise; DDPG's policy ignores the noise.
+A policy may return more than the two action components: the extra channels are per-step penalties
+(FRSVG's optional regularisers, docs/frsvg.md) added to the actor loss, ``Σ train (p_t − Q) / Σ train``,
+and ignored in the target.
 
 Window BPTT: the sequence starts from the stored state; the first ``split`` steps (the burn-in)
 are run, then the state is detached (no gradient flows from the trained steps into the burn-in,
@@ -28,10 +31,11 @@ from typing import Callable
 
 import torch
 
-from .nets import Net, NetShape, State, actor, critic_head, critic_history
+from .nets import ACTION_DIM, Net, NetShape, State, actor, critic_head, critic_history
 
 #: An actor over sequences: (net, shape, obs (M, B, T, d), first state, noise (M, B, T, 2) or None)
-#: → (actions in [-1, 1]² (M, B, T, 2), last state).
+#: → (actions in [-1, 1]² (M, B, T, 2), last state); channels after the first two are per-step actor-loss
+#: penalties (module docstring).
 Policy = Callable[[Net, NetShape, torch.Tensor, "State | None", "torch.Tensor | None"],
                   tuple[torch.Tensor, "State | None"]]
 
@@ -70,7 +74,7 @@ def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net
     with torch.no_grad():
         a_next = unroll(lambda o, s, n: policy(target_actor, shape, o, s, n), obs, a_state, 0, noise[0])
         z_t = unroll(lambda o, s, n: critic_history(target_critic, shape, o, s), obs, c_state, 0)
-        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[:, :, 1:])
+        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[:, :, 1:, :ACTION_DIM])
         y = rew + gamma * (1.0 - term) * q_next
     o = obs[:, :, :t]
     z = unroll(lambda x, s, n: critic_history(online_critic, shape, x, s), o, c_state, split)
@@ -79,7 +83,9 @@ def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net
     q = critic_head(online_critic, shape, z, act)
     critic_loss = (train * (q - y) ** 2).sum(dim=(1, 2)) / n
     frozen = {k: v.detach() for k, v in online_critic.items()}
-    q_pi = critic_head(frozen, shape, z.detach(), a_pi)
+    q_pi = critic_head(frozen, shape, z.detach(), a_pi[..., :ACTION_DIM])
+    if a_pi.shape[-1] > ACTION_DIM:
+        q_pi = q_pi - a_pi[..., ACTION_DIM:].sum(dim=-1)
     actor_loss = -(train * q_pi).sum(dim=(1, 2)) / n
     return critic_loss, actor_loss
 

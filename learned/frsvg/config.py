@@ -15,12 +15,18 @@ FRSVG is named after (docs/frsvg.md):
   1.0 (``log_std_init = 0``, the log-σ outputs' offset). No entropy bonus (RSVG(0) has none). A
   fixed cap of 2.0 (measured, docs/frsvg.md) left σ(h) at 0.63 after 300 episodes on the open
   12 × 12 world, and training reached the goal in 1 of 6000 episodes.
+
+Three options that are not RSVG(0)'s, all off by default (docs/frsvg.md, "Whose is what", says
+whose each is and what it measured): ``mu_penalty`` (a penalty on the mean before the squash, as
+the original SAC's), ``explore_noise = "after"`` (exploring with the noise after the squash; the
+update's reparameterised sample is unchanged) and ``entropy_coef`` (an entropy bonus in the actor
+loss with a fixed coefficient).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -28,6 +34,10 @@ from worldgen.errors import ParameterError
 
 from learned.ddpg.config import PRESETS as DDPG_PRESETS
 from learned.ddpg.config import BPTT, ActorCriticConfig, named_preset
+
+#: Where the exploring action's noise goes: ``inside`` the squash (a sample of the policy, RSVG(0)'s),
+#: or ``after`` it (clip(tanh μ + σ ν), DDPG's way of exploring with the policy's own σ; ours).
+ExploreNoise = Literal["inside", "after"]
 
 
 @dataclass(frozen=True)
@@ -39,6 +49,9 @@ class FRSVGConfig(ActorCriticConfig):
     log_std_init: float = 0.0             # offset of the log-σ outputs: σ ≈ 1 at initialisation
     log_std_min: float = math.log(0.05)   # σ ≥ 0.05 (Table 5's σ_min, as read here)
     target_noise: bool = True             # RSVG(0)'s y with π'(h', ν'); False: ν' = 0 (an ablation, docs/frsvg.md)
+    mu_penalty: float = 0.0               # λ: actor loss + λ · ½ mean μ² (original SAC's 1e-3 regulariser; not RSVG(0)'s)
+    explore_noise: ExploreNoise = "inside"   # the exploring action: "inside" tanh(μ + σν); "after" clip(tanh μ + σν) (ours)
+    entropy_coef: float = 0.0             # α: actor loss + α · log π(a|h) with the tanh correction (SAC's; not RSVG(0)'s)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -46,6 +59,12 @@ class FRSVGConfig(ActorCriticConfig):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
+        for name in ("mu_penalty", "entropy_coef"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.explore_noise not in ("inside", "after"):
+            raise ParameterError(f"explore_noise must be 'inside' or 'after', got {self.explore_noise!r}")
         if not isinstance(self.target_noise, bool):
             raise ParameterError(f"target_noise must be true or false, got {self.target_noise!r}")
         if not self.sigma_min > 0 or math.exp(self.log_std_min) > self.sigma_min * (1 + 1e-12):

@@ -8,8 +8,15 @@ deterministic evaluation rollouts) and the raw log σ (the last two). log σ = c
 bounds); the noise is
 added before the squash, so the action stays in the box [-1, 1]² and its gradient with respect to
 μ and σ is tanh's (the reparameterisation trick: ∂a/∂θ = (1 − a²)(∂μ/∂θ + ν ∂σ/∂θ)).
+
+With ``mu_penalty`` λ or ``entropy_coef`` α set (options, not RSVG(0)'s; docs/frsvg.md) the policy
+returns a third channel, the per-step actor-loss penalty λ · ½ mean_i μ_i² + α · log π(a|h), where
+log π(a|h) = Σ_i [−ν_i²/2 − log σ_i − ln(2π)/2 − ln(1 − a_i² + 1e-6)] is the Gaussian's log-density
+with the tanh correction (SAC's, with SB3's ε).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -38,6 +45,12 @@ def squash(mu: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor) -> torc
     return torch.tanh(mu + log_std.exp() * noise)
 
 
+def log_prob(log_std: torch.Tensor, noise: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+    """log π(a|h) of a = tanh(μ + σν) (…, 2) → (…): the Gaussian's log-density at ν with the tanh correction."""
+    gauss = -0.5 * noise ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    return (gauss - torch.log(1.0 - a ** 2 + 1e-6)).sum(dim=-1)
+
+
 class StochasticPolicy:
     """The reparameterised policy π(h, ν) over sequences (the losses' ``policy``, :data:`learned.ddpg.losses.Policy`)."""
 
@@ -51,4 +64,11 @@ class StochasticPolicy:
             raise ValueError("the stochastic policy needs its noise ν")
         raw, state = actor_raw(net, shape, obs, state)
         mu, log_std = mean_and_log_std(raw, self.cfg, self.episodes_done)
-        return squash(mu, log_std, noise), state
+        a = squash(mu, log_std, noise)
+        cfg = self.cfg
+        if not (cfg.mu_penalty or cfg.entropy_coef):
+            return a, state
+        penalty = cfg.mu_penalty * 0.5 * (mu ** 2).mean(dim=-1)
+        if cfg.entropy_coef:
+            penalty = penalty + cfg.entropy_coef * log_prob(log_std, noise, a)
+        return torch.cat([a, penalty[..., None]], dim=-1), state

@@ -4,7 +4,7 @@
 
 What FRSVG changes (docs/frsvg.md): the actor has four outputs (μ and log σ); the exploring action
 is a sample of the policy itself, a = tanh(μ + σ ν) with ν from the agent's EXPLORE stream (no
-added noise, no σ schedule); each update draws fresh noise for the target policy (ν', over the
+added noise; ``explore_noise = "after"``, an option: clip(tanh μ + σ ν) with the same σ and ν); each update draws fresh noise for the target policy (ν', over the
 T + 1 observations) and for the online policy (ν, over the T trained steps) from the agent's NOISE
 stream — always as many draws as the longest possible sequence, so an agent's noise does not
 depend on the length its batch-mates' episodes trim a mini-batch to. σ(h) is capped by the σ
@@ -43,9 +43,13 @@ class FRSVGAlgorithm(Algorithm):
         return mean_and_log_std(raw, self.cfg, episodes_done)[1].exp().mean(dim=-1).numpy().astype(np.float64)
 
     def explore(self, raw: torch.Tensor, episodes_done: np.ndarray, streams: AgentStreams) -> np.ndarray:
-        """A sample of the policy, a = tanh(μ + σ ν), ν from the agents' EXPLORE stream."""
+        """A sample of the policy, a = tanh(μ + σ ν), ν from the agents' EXPLORE stream; with
+        ``explore_noise = "after"`` the noise after the squash instead, clip(tanh μ + σ ν, −1, 1)."""
         mu, log_std = (x.numpy().astype(np.float64) for x in mean_and_log_std(raw, self.cfg, episodes_done))
-        return np.tanh(mu + np.exp(log_std) * gaussian(streams)).astype(np.float32)
+        nu = gaussian(streams)
+        if self.cfg.explore_noise == "after":
+            return np.clip(np.tanh(mu) + np.exp(log_std) * nu, -1.0, 1.0).astype(np.float32)
+        return np.tanh(mu + np.exp(log_std) * nu).astype(np.float32)
 
     def policy(self, episodes_done: np.ndarray) -> Policy:
         """π(h, ν) with each agent's σ cap after its ``episodes_done`` finished episodes."""
