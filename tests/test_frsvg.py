@@ -170,7 +170,7 @@ def test_mean_action_and_exploring_sample():
     obs = torch.rand(2, 1, 1, SHAPE.obs_dim, generator=torch.Generator().manual_seed(2))
     raw = actor_raw(a, SHAPE, obs)[0][:, 0, 0]
     assert torch.allclose(actor(a, SHAPE, obs)[0][:, 0, 0], torch.tanh(raw[:, :2]))
-    cfg = preset("cpu")
+    cfg = preset("cpu", explore_noise="inside")
     algo = FRSVGAlgorithm(cfg.resolved(load_world(OPEN)))
     done = np.array([0, 150])                        # caps 1.0 and 1 − 0.95 · 150 / 299
     scale = algo.scale(raw, done)
@@ -183,7 +183,7 @@ def test_mean_action_and_exploring_sample():
     want = np.tanh(raw[:, :2].detach().numpy().astype(np.float64) + sigma * nu)
     np.testing.assert_allclose(got, want, rtol=1e-6)
     assert np.all(np.abs(got) < 1)
-    after = FRSVGAlgorithm(preset("cpu", explore_noise="after").resolved(load_world(OPEN)))
+    after = FRSVGAlgorithm(replace(cfg, explore_noise="after").resolved(load_world(OPEN)))
     got = after.explore(raw, done, AgentStreams(np.array([7, 8]), EXPLORE))
     want = np.clip(np.tanh(raw[:, :2].detach().numpy().astype(np.float64)) + sigma * nu, -1, 1)
     np.testing.assert_allclose(got, want, rtol=1e-6)
@@ -237,6 +237,9 @@ def test_presets_read_fast_as_windows_from_the_stored_state():
     assert paper.bptt == cpu.bptt == "window" and paper.update_every == 1 and cpu.update_every == 4
     assert paper.lstm == 256 and paper.tau == 0.001 and cpu.lstm == 64 and cpu.window == 8
     assert math.isclose(math.exp(paper.log_std_min), 0.05) and paper.log_std_init == 0.0
+    # the paper preset is RSVG(0) as read; the cpu preset takes the two options it learns with (docs/frsvg.md)
+    assert (paper.explore_noise, paper.entropy_coef, paper.mu_penalty) == ("inside", 0.0, 0.0)
+    assert (cpu.explore_noise, cpu.entropy_coef, cpu.mu_penalty) == ("after", 0.01, 0.0)
 
 
 @pytest.mark.parametrize("kw", [{"log_std_min": 0.0}, {"log_std_init": float("inf")}, {"sigma_min": 0.0},
