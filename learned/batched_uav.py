@@ -6,8 +6,10 @@ one numba call, rewards and observed-map updates vectorised): no per-agent Pytho
 whose episode ends is put back at the start inside the same :meth:`BatchedUAVEnv.step`, so agents
 whose episodes end at different times keep stepping in lockstep; the step returns the observation
 that ended the episode (for the replay buffer) and the one after the reset (for acting). Results
-equal M single envs driven by the same actions (tested). The environment is deterministic;
-``seeds`` (one per agent) only seed :meth:`sample_actions`, each agent's own action stream.
+equal M single envs driven by the same actions (tested). ``seeds`` (one per agent) seed
+:meth:`sample_actions`, each agent's own action stream, and under ``start = "random"`` each
+agent's exploring starts (its ``START`` stream; episode n of an agent starts on draw n, counted
+from :meth:`BatchedUAVEnv.reset`); with fixed starts the environment is deterministic.
 """
 from __future__ import annotations
 
@@ -16,7 +18,6 @@ from typing import Sequence
 
 import numpy as np
 
-from worldgen.errors import ParameterError
 from worldgen.world import World
 
 from .uavenv import UAVConfig, UAVCore
@@ -50,15 +51,10 @@ class BatchedUAVEnv:
 
     def __init__(self, world: World | str, agents: int, config: UAVConfig = UAVConfig(),
                  seeds: Sequence[int] | None = None) -> None:
-        self.core = UAVCore(world, agents, config)
+        self.core = UAVCore(world, agents, config, seeds)  # checks one seed per agent
         self.world = self.core.world
         self.agents = self.core.agents
-        if seeds is None:
-            seeds = range(self.agents)
-        seeds = [int(s) for s in seeds]
-        if len(seeds) != self.agents:
-            raise ParameterError(f"need one seed per agent ({self.agents}), got {len(seeds)}")
-        self.seeds = seeds
+        self.seeds = [int(s) for s in (range(self.agents) if seeds is None else seeds)]
         self._rng = [np.random.default_rng(s) for s in seeds]
         self.ret = np.zeros(self.agents)
         self.episodes = np.zeros(self.agents, dtype=np.int64)
@@ -72,7 +68,8 @@ class BatchedUAVEnv:
         return self.core.v_max
 
     def reset(self) -> np.ndarray:
-        """Every agent at the start; returns the (agents, 40) observations."""
+        """Every agent at the start of its episode 0; returns the (agents, 40) observations."""
+        self.core.seed_starts(self.seeds)
         self.core.reset(np.ones(self.agents, dtype=bool))
         self.ret[:] = 0.0
         self.episodes[:] = 0
@@ -96,8 +93,11 @@ class BatchedUAVEnv:
             self.core.reset(done)
             self.ret[done] = 0.0
             self.episodes += done
-            obs = next_obs.copy()
-            obs[done] = self.core.start_observation  # what observations() gives right after a reset
+            if self.core.random_start:
+                obs = self.core.observations()
+            else:
+                obs = next_obs.copy()
+                obs[done] = self.core.start_observation  # what observations() gives right after a reset
         else:
             obs = next_obs
         return UAVBatchStep(next_obs, obs, out["reward"], out["crashed"], out["reached"], out["terminated"],

@@ -53,7 +53,9 @@ class ContinuousAgentPlanner:
 
     def plan(self, world: World, budget: Budget = Budget(), seed: int = 0) -> PlanResult:
         """Roll out the policy on ``world``; ``seed`` is unused (the policy and world are deterministic)."""
-        cfg = self.config if budget.steps is None else replace(self.config, step_cap=int(budget.steps))
+        cfg = replace(self.config, start="fixed")  # a planner plans from the world's start
+        if budget.steps is not None:
+            cfg = replace(cfg, step_cap=int(budget.steps))
         env = UAVNavEnv(world, config=cfg)
         t0 = time.perf_counter()
         if hasattr(self.act, "reset"):  # a recurrent policy starts each rollout from its initial state

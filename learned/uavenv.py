@@ -34,14 +34,25 @@ reward of the step is computed (the reward of arriving at s' uses what the agent
 
 The dynamics are vectorised over any number of agents (:class:`UAVCore`); :class:`UAVNavEnv` is
 the one-agent gymnasium view and :class:`learned.batched_uav.BatchedUAVEnv` the M-agent view, so
-both step through the same code. The environment is deterministic (fixed start); the agents'
-randomness lives in their own streams.
+both step through the same code.
+
+Starts (``start``): ``"fixed"`` (the default) starts every episode at the world's start, whose
+readings, potential and observed map are computed once and copied. ``"random"`` (exploring
+starts, the grid env's ``start = random``) puts episode n of an agent at the centre of a free cell
+drawn by draw n of the agent's own ``START`` stream (:mod:`learned.rng`, keyed by its seed), so an
+agent starts where it would alone whatever its batch-mates do. The candidate cells are the free
+cells whose centre lies outside the goal radius with the disc clear of obstacles there (exact
+clearance); a random reset casts the agent's rays there, computes its Φ there and (``map =
+observed``) gives it the unknown map plus its own first rays. Otherwise the environment is
+deterministic; the agents' randomness lives in their own streams. Evaluation rollouts always start
+at the world's start (:class:`learned.uav_planner.ContinuousAgentPlanner`, the trainers' greedy
+rollouts).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Sequence
 
 import cv2
 import gymnasium as gym
@@ -60,6 +71,7 @@ from .uav_reward import UAVReward
 ENV_ID = "trapbench/UAVNav-v0"
 CrashMode = Literal["end", "refuse"]
 MapMode = Literal["known", "observed"]
+StartMode = Literal["fixed", "random"]
 OBS_DIM_EXTRA = 4  # speed, x, y, z
 
 
@@ -76,6 +88,7 @@ class UAVConfig:
     step_cap: int | None = None
     crash: CrashMode = "end"
     map: MapMode = "known"
+    start: StartMode = "fixed"
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -95,8 +108,24 @@ class UAVConfig:
             raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
         if self.map not in ("known", "observed"):
             raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
+        if self.start not in ("fixed", "random"):
+            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
         if not isinstance(self.reward, RewardConfig):
             raise ParameterError(f"reward must be a learned.rewards.RewardConfig, got {type(self.reward).__name__}")
+
+
+def random_start_cells(world: World, cw: ContinuousWorld, goal_xy: np.ndarray,
+                       goal_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(row, col) (K, 2) and centres (K, 2) metres of the cells an exploring start may use: free in the world's map, the
+    centre outside the goal radius and the disc clear of obstacles there (exact clearance; on
+    polygon worlds a free raster cell can still hold part of a building)."""
+    cells = np.argwhere(~np.asarray(world.occ, dtype=bool))
+    xy = (cells[:, ::-1] + 0.5) * world.cell_size
+    ok = np.hypot(*(xy - goal_xy).T) > goal_radius
+    ok[ok] = cw.points_free_exact(xy[ok])
+    if not ok.any():
+        raise ParameterError("random starts need a free cell outside the goal radius where the disc fits")
+    return cells[ok], xy[ok]
 
 
 def _load(world: World | str) -> World:
@@ -216,7 +245,8 @@ def _reset_rows(which, pos, start_xy, speed, t, readings, start_readings, phi, s
 class UAVCore:
     """The continuous world for ``agents`` agents at once: state arrays and one vectorised step."""
 
-    def __init__(self, world: World | str, agents: int = 1, config: UAVConfig = UAVConfig()) -> None:
+    def __init__(self, world: World | str, agents: int = 1, config: UAVConfig = UAVConfig(),
+                 seeds: Sequence[int] | None = None) -> None:
         world = _load(world)
         if not isinstance(config, UAVConfig):
             raise ParameterError(f"config must be a UAVConfig, got {type(config).__name__}")
@@ -256,9 +286,14 @@ class UAVCore:
         self.phi = np.zeros(self.agents)
         self.readings = np.zeros((self.agents, config.rays))
         self._hits = np.full((self.agents, config.rays, 2), -1, dtype=np.int64)
+        self.random_start = config.start == "random"
+        if self.random_start:
+            self.start_cells, self._start_cells_xy = random_start_cells(world, self.cw, self.goal_xy, self.goal_radius)
+        self.seed_starts(range(self.agents) if seeds is None else seeds)
         self.reset(np.ones(self.agents, dtype=bool))
-        #: The observation every episode starts with (all agents are at the start now).
-        self.start_observation = self.observations()[0].copy()
+        #: The observation every episode starts with under fixed starts (all agents are at the
+        #: start now); None under random starts.
+        self.start_observation = None if self.random_start else self.observations()[0].copy()
 
     # ------------------------------------------------------------------ observation
     def _sense(self, which: np.ndarray) -> None:
@@ -275,24 +310,41 @@ class UAVCore:
                       self.cw.height, 1.0 if self.z > 0 else 0.0, out)
         return out
 
-    def values(self, xy: np.ndarray, start: bool = False) -> np.ndarray:
+    def values(self, xy: np.ndarray, start: bool = False, rows: np.ndarray | None = None) -> np.ndarray:
         """R after RS at each agent's position ``xy`` (agents, 2) under its map (``start``: one
-        position under the map every episode starts with)."""
+        position under the map every fixed-start episode starts with; ``rows``: the positions
+        ``xy`` (len(rows), 2) of those agents only, under their maps)."""
         if self.observed is not None and self.reward.uses_rs:
-            m = self.reward.multiplier_at(self.observed.initial_multiplier if start else self.observed.multiplier, xy)
+            maps = self.observed.initial_multiplier if start else self.observed.multiplier
+            m = self.reward.multiplier_at(maps if rows is None else maps[rows], xy)
             return self.reward.value(xy, m)
         return self.reward.value(xy)
 
     # ------------------------------------------------------------------ dynamics
-    def reset(self, which: np.ndarray) -> None:
-        """Put the agents in ``which`` back at the start (speed 0, step 0, fresh map).
+    def seed_starts(self, seeds: Sequence[int]) -> None:
+        """Key each agent's exploring starts by its seed and rewind them (the next reset of an agent
+        is its episode 0); a no-op for the draws under fixed starts."""
+        from .rng import START, stream_key
 
-        Every episode starts in the same state, so its readings, its observed map (the empty map
-        plus the start's ray hits) and its potential are computed once and copied.
+        seeds = [int(x) for x in seeds]
+        if len(seeds) != self.agents:
+            raise ParameterError(f"need one seed per agent ({self.agents}), got {len(seeds)}")
+        self._start_keys = stream_key(np.asarray(seeds, dtype=np.uint64), START)
+        self.starts_drawn = np.zeros(self.agents, dtype=np.int64)
+
+    def reset(self, which: np.ndarray) -> None:
+        """Put the agents in ``which`` at the start of a new episode (speed 0, step 0, fresh map):
+        the world's start, or under random starts each one's next drawn cell (module docstring).
+
+        Every fixed-start episode starts in the same state, so its readings, its observed map (the
+        empty map plus the start's ray hits) and its potential are computed once and copied.
         """
         which = np.asarray(which, dtype=np.bool_)
         if which.shape != (self.agents,):
             raise ParameterError(f"reset needs a ({self.agents},) mask of agents, got shape {which.shape}")
+        if self.random_start:
+            self._reset_random(which)
+            return
         if not hasattr(self, "_start_readings"):
             d, hits = self.rays.cast(self.start_xy[None])
             self._start_readings = d[0]
@@ -303,6 +355,25 @@ class UAVCore:
                     self.phi, self._start_phi)
         if self.observed is not None:
             self.observed.reset(which)
+
+    def _reset_random(self, which: np.ndarray) -> None:
+        """Random starts: each agent in ``which`` at the centre of its next drawn cell, speed 0, step 0,
+        its map back to unknown, then its rays cast (and marked) and its Φ computed there."""
+        from .rng import uniform_at
+
+        idx = np.flatnonzero(which)
+        if not len(idx):
+            return
+        u = uniform_at(self._start_keys[idx], self.starts_drawn[idx])
+        self.starts_drawn[idx] += 1
+        n = len(self._start_cells_xy)
+        self.pos[idx] = self._start_cells_xy[np.minimum((u * n).astype(np.int64), n - 1)]
+        self.speed[idx] = 0.0
+        self.t[idx] = 0
+        if self.observed is not None:
+            self.observed.reset(which)
+        self._sense(which)
+        self.phi[idx] = self.values(self.pos[idx], rows=idx)
 
     def clip_actions(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(speed, heading) of each agent's action, clipped to the action box."""
@@ -396,7 +467,10 @@ class UAVNavEnv(gym.Env):
         return {"position": self.core.pos[0].copy(), "steps": int(self.core.t[0]), **extra}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """A new episode; ``seed`` (random starts) keys and rewinds the exploring starts (default seed 0)."""
         super().reset(seed=seed)
+        if seed is not None:
+            self.core.seed_starts([seed])
         self.core.reset(np.ones(1, dtype=bool))
         self._trail = [self.core.pos[0].copy()]
         return self.core.observations()[0], self._info()

@@ -7,7 +7,8 @@ split as the harness splits it: ``--preset
 paper|cpu`` (default cpu) under the other options; ``--lr`` sets the actor's and the critic's
 learning rate, ``--target-update`` the soft-update period K, ``--batch-size`` the sequences per
 update, ``--map known|observed`` the map region segmentation reads, ``--bptt episode|window`` the
-BPTT mode. The grid agents' ε, head, start and greedy-evaluation options are refused. ``-o DIR``
+BPTT mode, ``--start fixed|random`` where training episodes start (evaluation always at the
+world's start). The grid agents' ε, head and greedy-evaluation options are refused. ``-o DIR``
 writes ``actors.pt`` (the stacked actor weights, the resolved config, reward and seeds; no
 critics), ``curves.npz`` (with σ as ``epsilon``: DDPG's exploration noise, FRSVG's policy σ at
 each episode's start) and ``summary.json``.
@@ -23,14 +24,14 @@ import numpy as np
 from worldgen.errors import ParameterError
 
 #: Grid-agent options the continuous agents refuse (dest, flag).
-GRID_ONLY = (("head", "--head"), ("start", "--start"), ("eps_start", "--eps-start"), ("eps_min", "--eps-end"),
+GRID_ONLY = (("head", "--head"), ("eps_start", "--eps-start"), ("eps_min", "--eps-end"),
              ("eps_step", "--eps-step"), ("eval_every", "--eval-every"), ("converge_on", "--converge-on"),
              ("keep", "--keep"), ("alpha", "--alpha"), ("jobs", "--jobs"), ("inputs", "--inputs"))
 #: Options given as config keys (option dest -> config key).
 KEYS = {"reading": "reading", "goal_phi": "goal_phi", "rs": "rs", "C": "C", "l": "l", "omega": "omega",
         "rho": "rho", "region": "region", "parts": "parts", "gamma": "gamma", "episodes": "episodes",
         "crash": "crash", "step_cap": "step_cap", "update_every": "update_every", "batch_size": "batch_size",
-        "target_update": "target_every", "bptt": "bptt", "map": "map"}
+        "target_update": "target_every", "bptt": "bptt", "map": "map", "start": "start"}
 
 
 def backend(agent: str) -> Any:

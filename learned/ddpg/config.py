@@ -64,6 +64,7 @@ class ActorCriticConfig:
     step_cap: int | None = None                  # None: 2 (H + W)
     crash: Literal["end", "refuse"] = "end"
     map: Literal["known", "observed"] = "known"
+    start: Literal["fixed", "random"] = "fixed"    # training episodes: the world's start or exploring starts
     group_size: int = 10                         # agents per stacked group (cache working set)
     converge_window: int = 20
     converge_threshold: float = 0.8
@@ -103,6 +104,8 @@ class ActorCriticConfig:
             raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
         if self.map not in ("known", "observed"):
             raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
+        if self.start not in ("fixed", "random"):
+            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
         if not 0.0 < self.converge_threshold <= 1.0:
             raise ParameterError(f"converge_threshold must be in (0, 1], got {self.converge_threshold!r}")
 

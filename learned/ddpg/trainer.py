@@ -58,8 +58,9 @@ from .replay import SequenceReplay
 
 
 def uav_config(cfg: ActorCriticConfig, reward: RewardConfig) -> UAVConfig:
-    """The continuous world's settings an actor-critic config trains in."""
-    return UAVConfig(step_cap=cfg.step_cap, crash=cfg.crash, map=cfg.map, reward=reward)
+    """The continuous world's settings an actor-critic config trains in (its ``start`` included;
+    the evaluation rollouts replace it by the world's start)."""
+    return UAVConfig(step_cap=cfg.step_cap, crash=cfg.crash, map=cfg.map, start=cfg.start, reward=reward)
 
 
 def net_shape(cfg: ActorCriticConfig, obs_dim: int, actor_out: int = ACTION_DIM) -> NetShape:
@@ -384,11 +385,12 @@ def agent_policy(params: Net, shape: NetShape, k: int, v_max: float) -> DDPGPoli
 
 
 def evaluate_greedy(params: Net, shape: NetShape, world: World, config: UAVConfig) -> RolloutResult:
-    """Deterministic rollouts of the stacked actors from the start, all at once: ``reached``,
-    ``crashed`` (the first crash) or ``trapped`` (neither within the step cap); paths are the
-    positions in metres (start included; a crash's last position is where the UAV stood)."""
+    """Deterministic rollouts of the stacked actors from the world's start (whatever ``config.start``
+    trained with), all at once: ``reached``, ``crashed`` (the first crash) or ``trapped`` (neither
+    within the step cap); paths are the positions in metres (start included; a crash's last
+    position is where the UAV stood)."""
     m = next(iter(params.values())).shape[0]
-    env = BatchedUAVEnv(world, m, config)
+    env = BatchedUAVEnv(world, m, replace(config, start="fixed"))
     obs = env.reset()
     state = zero_state(m, 1, shape.lstm) if shape.lstm else None
     paths = [[env.core.pos[k].copy()] for k in range(m)]
