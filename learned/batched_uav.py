@@ -55,7 +55,7 @@ class BatchedUAVEnv:
         self.world = self.core.world
         self.agents = self.core.agents
         self.seeds = [int(s) for s in (range(self.agents) if seeds is None else seeds)]
-        self._rng = [np.random.default_rng(s) for s in seeds]
+        self._rng = [np.random.default_rng(s) for s in self.seeds]
         self.ret = np.zeros(self.agents)
         self.episodes = np.zeros(self.agents, dtype=np.int64)
 

@@ -138,7 +138,7 @@ def test_feed_forward_trains_and_evaluates():
                                 {"lr_actor": 0}, {"actor_hidden": ()}, {"batch_size": 0}, {"group_size": 0},
                                 {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
                                 {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8},
-                                {"warmup": "random"}])
+                                {"warmup": "random"}, {"start": "anywhere"}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         DDPGConfig(**kw)
@@ -189,6 +189,31 @@ def test_cli_train_ddpg_end_to_end(tmp_path, capsys):
     ["--agent", "ddpg", "--head", "action-out"], ["--agent", "ddpg", "--step-cap", "HW"],
     ["--agent", "ddpg", "--settings", "competent"], ["--preset", "cpu"], ["--agent", "ddpg", "--preset", "gpu"],
     ["--agent", "ddpg", "--bptt", "none"], ["--agent", "ddpg", "--batch-size", "0"],
+    ["--agent", "ddpg", "--start", "sideways"], ["--agent", "frsvg", "--start", "anywhere"],
 ])
 def test_cli_ddpg_bad_input_exits_2(argv, capsys):
     assert_cli_exits_2([OPEN, *argv], capsys)
+
+
+def test_random_starts_train_from_drawn_cells_and_evaluate_from_the_world_start():
+    res = train_ddpg(OPEN, preset("cpu", episodes=4, learning_starts=20, lstm=8, start="random"), [3, 4])
+    start = np.asarray(res.world.cell_to_xy(res.world.start))
+    assert res.config.start == "random"
+    assert all(np.array_equal(p[0], start) for p in res.rollout.paths)
+    fixed = train_ddpg(OPEN, preset("cpu", episodes=4, learning_starts=20, lstm=8), [3, 4])
+    assert not np.array_equal(res.steps, fixed.steps)     # other starts, other episodes
+
+
+def test_start_key_of_an_experiment_entry_and_the_cli(capsys):
+    import json
+
+    from evaluation.cli.main import main
+    from evaluation.learned_backends import DDPGBackend
+
+    be = DDPGBackend("ddpg")
+    assert be.split({"start": "random"})[0].start == "random"
+    assert "start" not in be.resolved({})["ddpg"]                   # stored run keys stay valid
+    assert be.resolved({"start": "random"})["ddpg"]["start"] == "random"
+    assert main(["train", OPEN, "--agent", "ddpg", "--start", "random", "--agents", "1", "--episodes", "2",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["config"]["start"] == "random"
