@@ -116,9 +116,9 @@ class UAVConfig:
 
 def random_start_cells(world: World, cw: ContinuousWorld, goal_xy: np.ndarray,
                        goal_radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """(row, col) (K, 2) and centres (K, 2) metres of the cells an exploring start may use: free in the world's map, the
-    centre outside the goal radius and the disc clear of obstacles there (exact clearance; on
-    polygon worlds a free raster cell can still hold part of a building)."""
+    """(row, col) (K, 2) and centres (K, 2) metres of the cells an exploring start may use: free in
+    the world's map, the centre outside the goal radius and the disc clear of obstacles there
+    (exact clearance; on polygon worlds a free raster cell can still hold part of a building)."""
     cells = np.argwhere(~np.asarray(world.occ, dtype=bool))
     xy = (cells[:, ::-1] + 0.5) * world.cell_size
     ok = np.hypot(*(xy - goal_xy).T) > goal_radius
