@@ -297,13 +297,7 @@ def _paper_table6(L: list[str], entries: list[Entry], by: Any, store: Store) -> 
         cells = []
         for i, w in enumerate(PAPER_TABLE6_WORLDS):
             iv = _rate(by.get((e.label, w), []), "trapped")
-            ours = f"{_pct(iv)} (n={iv.n})" if iv.n else "—"
-            if paper is None:
-                theirs = "—"
-            else:
-                piv = wilson(round(paper[i] * PAPER_TABLE6_N / 100), PAPER_TABLE6_N)
-                theirs = f"{paper[i]}% [{100 * piv.lo:.0f}, {100 * piv.hi:.0f}]"
-            cells += [ours, theirs]
+            cells += [f"{_pct(iv)} (n={iv.n})" if iv.n else "—", _paper_cell(paper, i)]
         L.append(f"| {e.label} | {e.paper if paper else e.paper + ' (not in Table 6)'} | {protocol} | " +
                  " | ".join(cells) + " |")
     L.append("")
@@ -317,6 +311,14 @@ def _paper_table6(L: list[str], entries: list[Entry], by: Any, store: Store) -> 
                  "a difference there says nothing about the paper.")
     L.append("")
     _paper_table6_final(L, rows, by, store)
+
+
+def _paper_cell(paper: tuple[int, ...] | None, i: int) -> str:
+    """The paper's Table 6 value for world ``i`` with its Wilson interval at n = 100, or —."""
+    if paper is None:
+        return "—"
+    piv = wilson(round(paper[i] * PAPER_TABLE6_N / 100), PAPER_TABLE6_N)
+    return f"{paper[i]}% [{100 * piv.lo:.0f}, {100 * piv.hi:.0f}]"
 
 
 def _paper_table6_final(L: list[str], rows: list[Entry], by: Any, store: Store) -> None:
@@ -341,17 +343,8 @@ def _paper_table6_final(L: list[str], rows: list[Entry], by: Any, store: Store) 
         cells = []
         for i, w in enumerate(PAPER_TABLE6_WORLDS):
             fin = final_weights_reached(store, _ok(by.get((e.label, w), [])))
-            if fin is None:
-                ours = "—"
-            else:
-                iv = wilson(fin[1] - fin[0], fin[1])
-                ours = f"{_pct(iv)} (n={iv.n})"
-            if paper is None:
-                theirs = "—"
-            else:
-                piv = wilson(round(paper[i] * PAPER_TABLE6_N / 100), PAPER_TABLE6_N)
-                theirs = f"{paper[i]}% [{100 * piv.lo:.0f}, {100 * piv.hi:.0f}]"
-            cells += [ours, theirs]
+            iv = wilson(fin[1] - fin[0], fin[1]) if fin is not None else None
+            cells += ["—" if iv is None else f"{_pct(iv)} (n={iv.n})", _paper_cell(paper, i)]
         L.append(f"| {e.label} | {e.paper if paper else e.paper + ' (not in Table 6)'} | " + " | ".join(cells) + " |")
     L.append("")
 
