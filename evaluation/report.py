@@ -475,11 +475,13 @@ def _efficiency(L: list[str], store: Store, agents: list[Entry], worlds: list[st
         """The entry's settings other than the reward model and its reading (what must match)."""
         return {k: v for k, v in e.params.items() if k not in ("reward", "reading")}
 
+    settings = {e.label: row_settings(e) for e in agents}   # resolved once: each call looks up the backend
+
     def paired(a: Entry, b: Entry) -> bool:
         """Whether cumulative ``b`` (without RS) is traditional ``a`` with only the reward changed: the
         grid agents' resolved settings (named settings and defaults applied) must match, the others'
         entry parameters."""
-        sa, sb = row_settings(a), row_settings(b)
+        sa, sb = settings[a.label], settings[b.label]
         if sa is not None and sb is not None:
             return (sa.agent == sb.agent and sa.reward.model == "traditional" and sb.reward.model == "cumulative"
                     and sb.reward.rs == "none")
