@@ -36,6 +36,7 @@ ADDED_SETTINGS: dict[str, Any] = {
     "update_every": 1,
     "rs_nodes": "paper",
     "inputs": "position",
+    "mu_penalty": 0.0,
 }
 
 

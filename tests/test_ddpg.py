@@ -30,8 +30,10 @@ def _batch(m, b, t, d, seed):
     return obs, act, rew, term, train
 
 
-@pytest.mark.parametrize("shape,split,stored", [(SHAPE, 0, False), (SHAPE, 3, True), (FF, 0, False)])
-def test_losses_and_gradients_match_plain_modules(shape, split, stored):
+@pytest.mark.parametrize("shape,split,stored,lam", [(SHAPE, 0, False, 0.0), (SHAPE, 3, True, 0.0), (FF, 0, False, 0.0),
+                                                    (SHAPE, 3, True, 0.3), (FF, 0, False, 0.3)])
+def test_losses_and_gradients_match_plain_modules(shape, split, stored, lam):
+    """Losses and every gradient equal the plain modules', without and with the μ penalty λ."""
     m, b, t = 3, 4, 7
     online = init_nets(shape, [1, 2, 3], [4, 5, 6])
     target = init_nets(shape, [7, 8, 9], [10, 11, 12])
@@ -43,13 +45,13 @@ def test_losses_and_gradients_match_plain_modules(shape, split, stored):
         g = torch.Generator().manual_seed(1)
         states = tuple((torch.randn(m, b, shape.lstm, generator=g), torch.randn(m, b, shape.lstm, generator=g))
                        for _ in range(2))
-    lc, la = ddpg_losses(*online, *target, shape, obs, act, rew, term, train, 0.95, states, split)
+    lc, la = ddpg_losses(*online, *target, shape, obs, act, rew, term, train, 0.95, states, split, lam)
     (lc.sum() + la.sum()).backward()
     for k in range(m):
         a, c = RefActor(online[0], shape, k), RefCritic(online[1], shape, k)
         at, ct = RefActor(target[0], shape, k), RefCritic(target[1], shape, k)
         sk = tuple(None if s is None else (s[0][k][None].contiguous(), s[1][k][None].contiguous()) for s in states)
-        rc, ra = ref_losses(a, c, at, ct, obs[k], act[k], rew[k], term[k], train[k], 0.95, sk, split)
+        rc, ra = ref_losses(a, c, at, ct, obs[k], act[k], rew[k], term[k], train[k], 0.95, sk, split, lam)
         assert torch.allclose(lc[k], rc, rtol=1e-5, atol=1e-6) and torch.allclose(la[k], ra, rtol=1e-5, atol=1e-6)
         (rc + ra).backward()
         for ref, net in ((a, online[0]), (c, online[1])):
@@ -138,7 +140,8 @@ def test_feed_forward_trains_and_evaluates():
                                 {"lr_actor": 0}, {"actor_hidden": ()}, {"batch_size": 0}, {"group_size": 0},
                                 {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
                                 {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8},
-                                {"warmup": "random"}, {"start": "anywhere"}])
+                                {"warmup": "random"}, {"start": "anywhere"}, {"mu_penalty": -1e-3},
+                                {"mu_penalty": float("nan")}, {"mu_penalty": True}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         DDPGConfig(**kw)

@@ -15,6 +15,7 @@ the current observation), any ``lstm > 0`` the recurrent mode.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Literal, Self
 
@@ -60,6 +61,7 @@ class ActorCriticConfig:
     sigma_min: float = 0.05
     sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
     warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: the exploring policy or uniform (SB3's)
+    mu_penalty: float = 0.0                      # λ: actor loss + λ · ½ mean μ² of the pre-squash mean (SAC's 1e-3; not the paper's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
     crash: Literal["end", "refuse"] = "end"
@@ -98,6 +100,9 @@ class ActorCriticConfig:
                 _positive_int(name, getattr(self, name))
         if not 0.0 <= self.sigma_min <= self.sigma_start:
             raise ParameterError(f"need 0 <= sigma_min <= sigma_start, got {self.sigma_start}, {self.sigma_min}")
+        if isinstance(self.mu_penalty, bool) or not isinstance(self.mu_penalty, (int, float)) or not (
+                math.isfinite(self.mu_penalty) and self.mu_penalty >= 0):
+            raise ParameterError(f"mu_penalty must be a finite number >= 0, got {self.mu_penalty!r}")
         if self.warmup not in ("policy", "uniform"):
             raise ParameterError(f"warmup must be 'policy' or 'uniform', got {self.warmup!r}")
         if self.crash not in ("end", "refuse"):

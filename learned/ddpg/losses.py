@@ -31,7 +31,7 @@ from typing import Callable
 
 import torch
 
-from .nets import ACTION_DIM, Net, NetShape, State, actor, critic_head, critic_history
+from .nets import ACTION_DIM, Net, NetShape, State, actor, actor_raw, critic_head, critic_history
 
 #: An actor over sequences: (net, shape, obs (M, B, T, d), first state, noise (M, B, T, 2) or None)
 #: → (actions in [-1, 1]² (M, B, T, 2), last state); channels after the first two are per-step actor-loss
@@ -44,6 +44,18 @@ def deterministic(net: Net, shape: NetShape, obs: torch.Tensor, state: State | N
                   noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
     """DDPG's μ(h): the actor's deterministic action (``noise`` unused)."""
     return actor(net, shape, obs, state)
+
+
+def penalised(mu_penalty: float) -> Policy:
+    """DDPG's μ(h) with the per-step actor-loss penalty λ · ½ mean_i μ_i² on the pre-squash mean μ
+    (``mu_penalty`` λ; original SAC's regulariser) as its third channel: it keeps μ off tanh's flat
+    ends, where ∂a/∂μ = 1 − tanh²μ vanishes and the critic's gradient no longer moves the actor."""
+    def policy(net: Net, shape: NetShape, obs: torch.Tensor, state: State | None,
+               noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
+        raw, state = actor_raw(net, shape, obs, state)
+        mu = raw[..., :ACTION_DIM]
+        return torch.cat([torch.tanh(mu), (mu_penalty * 0.5 * (mu ** 2).mean(dim=-1))[..., None]], dim=-1), state
+    return policy
 
 
 def _cut(x: torch.Tensor | None, lo: int, hi: int | None) -> torch.Tensor | None:
@@ -92,8 +104,9 @@ def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net
 
 def ddpg_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net, shape: NetShape,
                 obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor,
-                gamma: float, states: tuple[State | None, State | None] = (None, None), split: int = 0
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-    """DDPG's per-agent (critic loss, actor loss): :func:`actor_critic_losses` with μ(h)."""
+                gamma: float, states: tuple[State | None, State | None] = (None, None), split: int = 0,
+                mu_penalty: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """DDPG's per-agent (critic loss, actor loss): :func:`actor_critic_losses` with μ(h) (and the
+    μ penalty λ = ``mu_penalty`` when it is not 0)."""
     return actor_critic_losses(online_actor, online_critic, target_actor, target_critic, shape, obs, act, rew, term,
-                               train, gamma, states, split)
+                               train, gamma, states, split, penalised(mu_penalty) if mu_penalty else deterministic)

@@ -94,8 +94,9 @@ def _run(fn: Callable[..., Any], obs: torch.Tensor, state: Any, split: int) -> t
 
 def ref_losses(a: RefActor, c: RefCritic, at: RefActor, ct: RefCritic, obs: torch.Tensor, act: torch.Tensor,
                rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor, gamma: float, states: Any,
-               split: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules."""
+               split: int, mu_penalty: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """One agent's critic and actor loss, written from Algorithm 3 (corrected) with plain modules;
+    ``mu_penalty`` λ adds λ (μ_v² + μ_ϑ²) / 4 of the pre-squash mean per trained step to the actor loss."""
     t = act.shape[1]
     sa, sc = states
     with torch.no_grad():
@@ -103,12 +104,13 @@ def ref_losses(a: RefActor, c: RefCritic, at: RefActor, ct: RefCritic, obs: torc
         z_t = _run(ct.history, obs, sc, 0)
         y = rew + gamma * (1 - term) * ct.head(z_t[:, 1:], mu_t[:, 1:])
     z = _run(c.history, obs[:, :t], sc, split)
-    mu = _run(a, obs[:, :t], sa, split)
+    raw = _run(a.raw, obs[:, :t], sa, split)[..., :2]
+    mu = torch.tanh(raw)
     n = train.sum().clamp(min=1)
     lc = (train * (c.head(z, act) - y) ** 2).sum() / n
     for p in c.parameters():
         p.requires_grad_(False)
-    la = -(train * c.head(z.detach(), mu)).sum() / n
+    la = (train * (mu_penalty * (raw ** 2).sum(dim=-1) / 4 - c.head(z.detach(), mu))).sum() / n
     for p in c.parameters():
         p.requires_grad_(True)
     return lc, la

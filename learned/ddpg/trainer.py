@@ -51,7 +51,7 @@ from learned.rng import EXPLORE, INIT, NOISE, SAMPLE, AgentStreams, stream_key
 from learned.uavenv import UAVConfig
 
 from .config import ActorCriticConfig, DDPGConfig
-from .losses import Policy, actor_critic_losses, deterministic
+from .losses import Policy, actor_critic_losses, deterministic, penalised
 from .nets import (ACTION_DIM, Net, NetShape, actor, actor_raw, critic_history, init_nets, select, soft_update,
                    to_env_action, zero_state)
 from .replay import SequenceReplay
@@ -116,8 +116,9 @@ class Algorithm:
         return np.clip(noisy, -1.0, 1.0).astype(np.float32)
 
     def policy(self, episodes_done: np.ndarray) -> Policy:
-        """The policy the losses use for agents with ``episodes_done`` finished episodes (DDPG: μ(h))."""
-        return deterministic
+        """The policy the losses use for agents with ``episodes_done`` finished episodes (DDPG: μ(h),
+        with the μ penalty when ``mu_penalty`` is set)."""
+        return penalised(self.cfg.mu_penalty) if self.cfg.mu_penalty else deterministic
 
     def noise(self, streams: AgentStreams, batch: int, steps: int, t: int
               ) -> tuple[torch.Tensor | None, torch.Tensor | None]:

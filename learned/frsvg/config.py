@@ -51,7 +51,6 @@ class FRSVGConfig(ActorCriticConfig):
     log_std_init: float = 0.0             # offset of the log-σ outputs: σ ≈ 1 at initialisation
     log_std_min: float = math.log(0.05)   # σ ≥ 0.05 (Table 5's σ_min, as read here)
     target_noise: bool = True             # RSVG(0)'s y with π'(h', ν'); False: ν' = 0 (an ablation, docs/frsvg.md)
-    mu_penalty: float = 0.0               # λ: actor loss + λ · ½ mean μ² (original SAC's 1e-3 regulariser; not RSVG(0)'s)
     explore_noise: ExploreNoise = "inside"   # the exploring action: "inside" tanh(μ + σν); "after" clip(tanh μ + σν) (ours)
     entropy_coef: float = 0.0             # α: actor loss + α · log π(a|h) with the tanh correction (SAC's; not RSVG(0)'s)
 
@@ -61,10 +60,9 @@ class FRSVGConfig(ActorCriticConfig):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
-        for name in ("mu_penalty", "entropy_coef"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.entropy_coef
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+            raise ParameterError(f"entropy_coef must be a finite number >= 0, got {v!r}")
         if self.explore_noise not in ("inside", "after"):
             raise ParameterError(f"explore_noise must be 'inside' or 'after', got {self.explore_noise!r}")
         if not isinstance(self.target_noise, bool):
