@@ -117,6 +117,9 @@ def test_agent_independent_of_batch_mates():
     mates = train_ddpg(OPEN, cfg, [5, 11, 7], rc)
     diff = max(float((alone.params[k][0] - mates.params[k][1]).abs().max()) for k in alone.params)
     assert diff <= 1e-5, diff
+    critic, critics = alone.extra["critic"], mates.extra["critic"]   # the result keeps each agent's own critic
+    assert max(float((critic[k][0] - critics[k][1]).abs().max()) for k in critic) <= 1e-5
+    assert critics["out.w"][0].ne(critics["out.w"][1]).any()
     assert np.array_equal(alone.success[0], mates.success[1]) and np.array_equal(alone.steps[0], mates.steps[1])
     assert mates.params["out.w"][0].ne(mates.params["out.w"][1]).any()
 

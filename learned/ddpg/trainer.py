@@ -262,15 +262,17 @@ class BatchedActorCriticTrainer:
         self.groups = [AgentGroup(self.algo, self.shape, self.seeds[i:i + g], np.arange(i, min(i + g, self.m)))
                        for i in range(0, self.m, g)]
         self.final_actor: dict[str, torch.Tensor] = {}
+        self.final_critic: dict[str, torch.Tensor] = {}
 
     def _record_final(self, group: AgentGroup, rows: np.ndarray) -> None:
-        """Copy the actors of ``group``'s local ``rows`` into the result (global rows)."""
-        if not self.final_actor:
-            self.final_actor = {k: torch.zeros((self.m,) + v.shape[1:]) for k, v in group.actor.items()}
+        """Copy the actors and critics of ``group``'s local ``rows`` into the result (global rows)."""
         loc, glob = torch.from_numpy(rows), torch.from_numpy(group.ids[rows])
-        with torch.no_grad():
-            for k, v in group.actor.items():
-                self.final_actor[k][glob] = v[loc]
+        for final, net in ((self.final_actor, group.actor), (self.final_critic, group.critic)):
+            if not final:
+                final.update({k: torch.zeros((self.m,) + v.shape[1:]) for k, v in net.items()})
+            with torch.no_grad():
+                for k, v in net.items():
+                    final[k][glob] = v[loc]
 
     def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200,
             max_env_steps: int | None = None) -> TrainResult:
@@ -349,7 +351,7 @@ class BatchedActorCriticTrainer:
                            curves.crashed, curves.steps, curves.epsilon, loss_arr[:, 0],
                            episodes_to_converge(curves.success, cfg.converge_window, cfg.converge_threshold),
                            rollout, agent_steps, env_steps, wall, reward_config_dict(self.reward_config),
-                           extra={"actor_loss": loss_arr[:, 1], "shape": self.shape})
+                           extra={"actor_loss": loss_arr[:, 1], "shape": self.shape, "critic": self.final_critic})
 
     #: The progress snapshot of the grid trainers (reads ``cfg.converge_window`` and ``cfg.episodes``).
     _snapshot = LockstepTrainer._snapshot
