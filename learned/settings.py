@@ -37,6 +37,7 @@ ADDED_SETTINGS: dict[str, Any] = {
     "rs_nodes": "paper",
     "inputs": "position",
     "mu_penalty": 0.0,
+    "n_step": 1,
 }
 
 

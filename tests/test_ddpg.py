@@ -8,7 +8,7 @@ import torch
 from continuous_agents import assert_cli_exits_2, assert_entry_stores_trainer_rollouts
 
 from learned.ddpg import DDPGConfig, preset, train_ddpg
-from learned.ddpg.losses import ddpg_losses
+from learned.ddpg.losses import ddpg_losses, n_step_targets
 from learned.ddpg.nets import NetShape, actor, init_nets
 from learned.ddpg.reference import RefActor, RefCritic, ref_losses, stacked_grad, stacked_name
 from learned.ddpg.replay import SequenceReplay
@@ -61,6 +61,76 @@ def test_losses_and_gradients_match_plain_modules(shape, split, stored, lam):
                 got = net[stacked_name(name)].grad[k]
                 want = stacked_grad(name, p.grad)
                 assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (name, (got - want).abs().max())
+
+
+def _n_step_loop(rew, term, train, q_next, gamma, n):
+    """n-step targets written as a plain loop over every agent, sequence and trained step."""
+    y = torch.zeros_like(rew)
+    m, b, t = rew.shape
+    for i, j, s in np.ndindex(m, b, t):
+        if not train[i, j, s]:
+            continue
+        total, k = 0.0, s
+        while True:
+            total += gamma ** (k - s) * float(rew[i, j, k])
+            if term[i, j, k]:
+                break
+            if k - s + 1 == n or k + 1 == t or not train[i, j, k + 1]:
+                total += gamma ** (k - s + 1) * float(q_next[i, j, k])
+                break
+            k += 1
+        y[i, j, s] = total
+    return y
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 20])
+def test_n_step_targets_match_a_plain_loop(n):
+    """n-step returns cut at a terminal (no bootstrap), at the last trained step and at the window's end."""
+    m, b, t = 2, 5, 9
+    g = torch.Generator().manual_seed(n)
+    rew, q_next = torch.randn(m, b, t, generator=g), torch.randn(m, b, t, generator=g)
+    term = torch.zeros(m, b, t)
+    train = torch.zeros(m, b, t)
+    ends = [[9, 4, 6, 1, 9], [3, 9, 7, 5, 2]]          # trained steps are a prefix after the burn-in
+    for i, j in np.ndindex(m, b):
+        train[i, j, (i + j) % 3:ends[i][j]] = 1
+        if j % 2 and ends[i][j] < t:
+            term[i, j, ends[i][j] - 1] = 1            # the episode ended by a terminal there, else by the cap
+    got = n_step_targets(rew, term, train, q_next, 0.9, n)
+    want = _n_step_loop(rew, term, train, q_next, 0.9, n)
+    assert torch.allclose(got * train, want, atol=1e-6) and torch.isfinite(got).all()
+    if n == 1:
+        assert torch.allclose(got * train, (rew + 0.9 * (1 - term) * q_next) * train, atol=1e-6)
+
+
+def test_n_step_losses_on_replayed_windows_match_the_loop():
+    """Through the losses: the critic loss with n = 3 on the replay's own windows equals the loop's targets'."""
+    shape = SHAPE
+    online = init_nets(shape, [1], [2])
+    target = init_nets(shape, [3], [4])
+    r = SequenceReplay(1, 1000, shape.obs_dim, shape.lstm, initial=8)
+    g = np.random.default_rng(0)
+    for step in range(40):
+        done = np.array([step % 7 == 6 or step % 11 == 10])
+        r.add(g.random((1, shape.obs_dim), dtype=np.float32), g.uniform(-1, 1, (1, 2)), g.normal(size=1),
+              done & (step % 2 == 0), done, g.random((1, shape.obs_dim), dtype=np.float32),
+              g.normal(size=(1, 4, shape.lstm)).astype(np.float32))
+    bt = r.sample(g.random((1, 6)), "window", 5, burn_in=2)
+    obs, act, rew, term, train = (torch.from_numpy(np.asarray(x, dtype=np.float32)) for x in
+                                  (bt.obs, bt.act, bt.rew, bt.term, bt.train))
+    st = torch.from_numpy(bt.state)
+    states = ((st[:, :, 0].contiguous(), st[:, :, 1].contiguous()), (st[:, :, 2].contiguous(), st[:, :, 3].contiguous()))
+    lc, _ = ddpg_losses(*online, *target, shape, obs, act, rew, term, train, 0.9, states, 2, 0.0, 3)
+    with torch.no_grad():
+        from learned.ddpg.losses import deterministic, unroll
+        from learned.ddpg.nets import critic_head, critic_history
+        a_next = unroll(lambda o, s, n: deterministic(target[0], shape, o, s, n), obs, states[0], 0)
+        z_t = unroll(lambda o, s, n: critic_history(target[1], shape, o, s), obs, states[1], 0)
+        q_next = critic_head(target[1], shape, z_t[:, :, 1:], a_next[:, :, 1:])
+        z = unroll(lambda o, s, n: critic_history(online[1], shape, o, s), obs[:, :, :-1], states[1], 2)
+        q = critic_head(online[1], shape, z, act)
+    y = _n_step_loop(rew, term, train, q_next, 0.9, 3)
+    assert train.sum() > 0 and torch.allclose(lc[0], ((q - y) ** 2 * train).sum() / train.sum(), rtol=1e-5)
 
 
 def test_lstm_backward_passes_gradcheck():
@@ -144,7 +214,8 @@ def test_feed_forward_trains_and_evaluates():
                                 {"sigma_min": 2.0}, {"crash": "bounce"}, {"map": "seen"}, {"target_every": 0},
                                 {"window": 0}, {"burn_in": -1}, {"critic_pre": (), "lstm": 8},
                                 {"warmup": "random"}, {"start": "anywhere"}, {"mu_penalty": -1e-3},
-                                {"mu_penalty": float("nan")}, {"mu_penalty": True}])
+                                {"mu_penalty": float("nan")}, {"mu_penalty": True},
+                                {"n_step": 0}, {"n_step": 3, "lstm": 0}])
 def test_bad_config_is_parameter_error(kw):
     with pytest.raises(ParameterError):
         DDPGConfig(**kw)

@@ -61,6 +61,7 @@ class ActorCriticConfig:
     sigma_min: float = 0.05
     sigma_episodes: int | None = None            # episodes of the linear σ decay; None: all episodes
     warmup: Literal["policy", "uniform"] = "policy"   # actions before learning starts: the exploring policy or uniform (SB3's)
+    n_step: int = 1                              # critic targets: n-step returns inside the sequence (R2D2's; recurrent only)
     mu_penalty: float = 0.0                      # λ: actor loss + λ · ½ mean μ² of the pre-squash mean (SAC's 1e-3; not the paper's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
@@ -93,8 +94,11 @@ class ActorCriticConfig:
                 raise ParameterError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not 0.0 < self.tau <= 1.0:
             raise ParameterError(f"tau must be in (0, 1], got {self.tau!r}")
-        for name in ("target_every", "update_every", "episodes", "group_size", "converge_window"):
+        for name in ("target_every", "update_every", "episodes", "group_size", "converge_window", "n_step"):
             _positive_int(name, getattr(self, name))
+        if self.n_step > 1 and not self.lstm:
+            raise ParameterError(f"n_step = {self.n_step} needs the recurrent mode (lstm > 0): the feed-forward "
+                                 "mode trains on single transitions")
         for name in ("batch_size", "capacity", "learning_starts", "step_cap", "sigma_episodes"):
             if getattr(self, name) is not None:
                 _positive_int(name, getattr(self, name))

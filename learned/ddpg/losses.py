@@ -72,22 +72,46 @@ def unroll(fn: Callable[..., tuple[torch.Tensor, State | None]], obs: torch.Tens
     return torch.cat([first, fn(obs[:, :, split:], s, _cut(noise, split, None))[0]], dim=2)
 
 
+def n_step_targets(rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor, q_next: torch.Tensor, gamma: float,
+                   n: int) -> torch.Tensor:
+    """n-step targets (M, B, T): ``y_t = Σ_{i<k} γ^i r_{t+i} + γ^k (1 − terminal_{t+k−1}) Q'(h_{t+k})``
+    with k = n, cut short where the sequence's trained steps end (the episode's end: a terminal
+    bootstraps nothing, a step-cap end bootstraps from its last observation) or the window does
+    (R2D2's n-step return inside a sequence; no off-policy correction, as R2D2). ``q_next[..., j]``
+    is ``Q'(h_{j+1})``; ``train`` the loss mask, contiguous from any trained step to the sequence's
+    last trained step (sequences stay inside one episode). Steps not trained get a finite filler."""
+    t = rew.shape[-1]
+    y = torch.zeros_like(rew)
+    disc = torch.ones_like(rew)
+    alive = torch.ones_like(rew)
+    boot = torch.zeros_like(rew)        # γ^k (1 − terminal) Q' at the last step taken so far
+    for i in range(min(n, t)):
+        r_i, term_i, q_i = (torch.nn.functional.pad(x[..., i:], (0, i)) for x in (rew, term, q_next))
+        take = alive * torch.nn.functional.pad(train[..., i:], (0, i))
+        y = y + take * disc * r_i
+        disc = disc * gamma
+        boot = torch.where(take > 0, disc * (1.0 - term_i) * q_i, boot)
+        alive = take * (1.0 - term_i)
+    return y + boot
+
+
 def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net,
                         shape: NetShape, obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor,
                         train: torch.Tensor, gamma: float, states: tuple[State | None, State | None] = (None, None),
                         split: int = 0, policy: Policy = deterministic,
-                        noise: tuple[torch.Tensor | None, torch.Tensor | None] = (None, None)
-                        ) -> tuple[torch.Tensor, torch.Tensor]:
+                        noise: tuple[torch.Tensor | None, torch.Tensor | None] = (None, None),
+                        n_step: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-agent (critic loss, actor loss), each (M,). obs (M, B, T + 1, d); act (M, B, T, 2);
     rew, term, train (M, B, T) float; ``states``: the actor's and critic's first states (None: zero);
-    ``noise``: the target policy's (M, B, T + 1, 2) and the online policy's (M, B, T, 2) (module docstring)."""
+    ``noise``: the target policy's (M, B, T + 1, 2) and the online policy's (M, B, T, 2) (module docstring);
+    ``n_step``: the critic's targets are n-step returns (:func:`n_step_targets`)."""
     a_state, c_state = states
     t = act.shape[2]
     with torch.no_grad():
         a_next = unroll(lambda o, s, n: policy(target_actor, shape, o, s, n), obs, a_state, 0, noise[0])
         z_t = unroll(lambda o, s, n: critic_history(target_critic, shape, o, s), obs, c_state, 0)
         q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[:, :, 1:, :ACTION_DIM])
-        y = rew + gamma * (1.0 - term) * q_next
+        y = rew + gamma * (1.0 - term) * q_next if n_step == 1 else n_step_targets(rew, term, train, q_next, gamma, n_step)
     o = obs[:, :, :t]
     z = unroll(lambda x, s, n: critic_history(online_critic, shape, x, s), o, c_state, split)
     a_pi = unroll(lambda x, s, n: policy(online_actor, shape, x, s, n), o, a_state, split, noise[1])
@@ -105,8 +129,9 @@ def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net
 def ddpg_losses(online_actor: Net, online_critic: Net, target_actor: Net, target_critic: Net, shape: NetShape,
                 obs: torch.Tensor, act: torch.Tensor, rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor,
                 gamma: float, states: tuple[State | None, State | None] = (None, None), split: int = 0,
-                mu_penalty: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                mu_penalty: float = 0.0, n_step: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
     """DDPG's per-agent (critic loss, actor loss): :func:`actor_critic_losses` with μ(h) (and the
-    μ penalty λ = ``mu_penalty`` when it is not 0)."""
+    μ penalty λ = ``mu_penalty`` when it is not 0; n-step critic targets for ``n_step`` > 1)."""
     return actor_critic_losses(online_actor, online_critic, target_actor, target_critic, shape, obs, act, rew, term,
-                               train, gamma, states, split, penalised(mu_penalty) if mu_penalty else deterministic)
+                               train, gamma, states, split, penalised(mu_penalty) if mu_penalty else deterministic,
+                               (None, None), n_step)

@@ -202,7 +202,8 @@ class AgentGroup:
         lc, la = actor_critic_losses(self.actor, self.critic, self.actor_t, self.critic_t, self.shape,
                                      torch.from_numpy(b.obs), torch.from_numpy(b.act), torch.from_numpy(b.rew),
                                      torch.from_numpy(b.term), torch.from_numpy(b.train.astype(np.float32)),
-                                     cfg.gamma, states, burn, self.algo.policy(self.replay.episode), noise)
+                                     cfg.gamma, states, burn, self.algo.policy(self.replay.episode), noise,
+                                     cfg.n_step)
         self.opt.zero_grad(set_to_none=True)
         (lc.sum() + la.sum()).backward()
         self.opt.step()
