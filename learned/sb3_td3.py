@@ -65,6 +65,7 @@ class TD3Settings:
     gradient_steps: int = 1
     crash: str = "end"
     step_cap: int | None = None
+    start: str = "fixed"          # training episodes: the world's start or exploring starts (the rollout: the world's)
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "train_freq", "gradient_steps"):
@@ -75,6 +76,8 @@ class TD3Settings:
             raise ParameterError(f"learning_starts must be a non-negative integer, got {self.learning_starts!r}")
         if not self.sigma >= 0:
             raise ParameterError(f"sigma must be >= 0, got {self.sigma!r}")
+        if self.start not in ("fixed", "random"):
+            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
 
 
 @dataclass
@@ -123,8 +126,8 @@ def train_td3(world: str, reward: str, seed: int, settings: TD3Settings = TD3Set
         raise ParameterError(f"settings must be a TD3Settings, got {type(settings).__name__}")
     torch.set_num_threads(1)
     rcfg = REWARDS[reward]
-    cfg = replace(config or UAVConfig(), reward=rcfg, crash=settings.crash, step_cap=settings.step_cap)
-    env = UAVNavEnv(world, config=cfg)
+    cfg = replace(config or UAVConfig(), reward=rcfg, crash=settings.crash, step_cap=settings.step_cap, start="fixed")
+    env = UAVNavEnv(world, config=replace(cfg, start=settings.start))   # SB3 seeds its first reset
     counts = {"episodes": 0, "reached": 0, "crashed": 0}
 
     class _Count(BaseCallback):
@@ -175,11 +178,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gradient-steps", type=int, default=d.gradient_steps, help="gradient steps per update")
     p.add_argument("--crash", choices=("end", "refuse"), default=d.crash)
     p.add_argument("--step-cap", type=int, default=d.step_cap, help="default: 2 (H + W)")
+    p.add_argument("--start", choices=("fixed", "random"), default=d.start,
+                   help="training starts: the world's start or exploring starts (the rollout always starts at the world's)")
     p.add_argument("-o", "--output", help="JSON file for the runs (written after every run)")
     args = p.parse_args(argv)
     try:
         settings = TD3Settings(args.steps, d.net, args.sigma, args.learning_starts, args.batch_size, args.train_freq,
-                               args.gradient_steps, args.crash, args.step_cap)
+                               args.gradient_steps, args.crash, args.step_cap, args.start)
         return _sweep(args, settings)
     except ParameterError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -58,7 +58,8 @@ def test_td3_runner_refuses_bad_input():
 
     with pytest.raises(ParameterError):
         train_td3(OPEN, "shaped", 0, TD3Settings(steps=10))
-    for bad in ({"steps": 0}, {"train_freq": 0}, {"gradient_steps": 1.5}, {"learning_starts": -1}, {"sigma": -0.1}):
+    for bad in ({"steps": 0}, {"train_freq": 0}, {"gradient_steps": 1.5}, {"learning_starts": -1}, {"sigma": -0.1},
+                {"start": "anywhere"}):
         with pytest.raises(ParameterError):
             TD3Settings(**bad)
     assert main(["--world", OPEN, "--steps", "0"]) == 2
