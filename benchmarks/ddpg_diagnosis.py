@@ -18,13 +18,11 @@ import math
 import numpy as np
 import torch
 
-from learned import ddpg, frsvg
+from ddpg_learning import AGENTS, reward_config   # the sibling benchmark (this script's directory is on sys.path)
+
 from learned.batched_uav import BatchedUAVEnv
 from learned.ddpg.nets import actor_raw, critic_head, critic_history
 from learned.ddpg.trainer import uav_config
-from learned.rewards import RewardConfig
-
-AGENTS = {"ddpg": (ddpg.preset, ddpg.BatchedDDPGTrainer), "frsvg": (frsvg.preset, frsvg.BatchedFRSVGTrainer)}
 #: The probed normalised speeds u₀ (−1: hover, +1: v_max) and headings u₁ (ϑ = π u₁).
 SPEEDS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 HEADINGS = np.linspace(-1.0, 1.0, 17)[:-1]
@@ -62,8 +60,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(1)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
-    rc = (RewardConfig(model="traditional") if a.reward == "traditional"
-          else RewardConfig(model="cumulative", reading="potential", goal_phi="map"))
+    rc = reward_config(a.reward)
     make, trainer = AGENTS[a.agent]
     cfg = make(a.preset, **over)
     res = trainer(a.world, cfg, list(range(a.agents)), rc).run()

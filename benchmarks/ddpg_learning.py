@@ -24,6 +24,13 @@ from learned.rewards import RewardConfig
 AGENTS = {"ddpg": (ddpg.preset, ddpg.BatchedDDPGTrainer), "frsvg": (frsvg.preset, frsvg.BatchedFRSVGTrainer)}
 
 
+def reward_config(reward: str, rs: str = "none") -> RewardConfig:
+    """``traditional``, or ``potential``: cumulative under the potential reading with goal_phi = map."""
+    if reward == "traditional":
+        return RewardConfig(model="traditional", rs=rs)
+    return RewardConfig(model="cumulative", reading="potential", goal_phi="map", rs=rs)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent", choices=sorted(AGENTS), default="ddpg")
@@ -39,8 +46,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(1)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
-    rc = (RewardConfig(model="traditional", rs=a.rs) if a.reward == "traditional"
-          else RewardConfig(model="cumulative", reading="potential", goal_phi="map", rs=a.rs))
+    rc = reward_config(a.reward, a.rs)
     preset, trainer = AGENTS[a.agent]
     cfg = preset(a.preset, **over)
     marks: dict[int, float] = {}

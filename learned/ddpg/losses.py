@@ -46,6 +46,11 @@ def deterministic(net: Net, shape: NetShape, obs: torch.Tensor, state: State | N
     return actor(net, shape, obs, state)
 
 
+def mu_penalty_term(mu: torch.Tensor, mu_penalty: float) -> torch.Tensor:
+    """The per-step μ penalty λ · ½ mean_i μ_i² of pre-squash means μ (…, 2) → (…) (DDPG's and FRSVG's)."""
+    return mu_penalty * 0.5 * (mu ** 2).mean(dim=-1)
+
+
 def penalised(mu_penalty: float) -> Policy:
     """DDPG's μ(h) with the per-step actor-loss penalty λ · ½ mean_i μ_i² on the pre-squash mean μ
     (``mu_penalty`` λ; original SAC's regulariser) as its third channel: it keeps μ off tanh's flat
@@ -54,7 +59,7 @@ def penalised(mu_penalty: float) -> Policy:
                noise: torch.Tensor | None) -> tuple[torch.Tensor, State | None]:
         raw, state = actor_raw(net, shape, obs, state)
         mu = raw[..., :ACTION_DIM]
-        return torch.cat([torch.tanh(mu), (mu_penalty * 0.5 * (mu ** 2).mean(dim=-1))[..., None]], dim=-1), state
+        return torch.cat([torch.tanh(mu), mu_penalty_term(mu, mu_penalty)[..., None]], dim=-1), state
     return policy
 
 
@@ -82,7 +87,7 @@ def n_step_targets(rew: torch.Tensor, term: torch.Tensor, train: torch.Tensor, q
     last trained step (sequences stay inside one episode). Steps not trained get a finite filler."""
     t = rew.shape[-1]
     y = torch.zeros_like(rew)
-    disc = torch.ones_like(rew)
+    disc = 1.0
     alive = torch.ones_like(rew)
     boot = torch.zeros_like(rew)        # γ^k (1 − terminal) Q' at the last step taken so far
     for i in range(min(n, t)):

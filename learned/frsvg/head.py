@@ -21,6 +21,7 @@ import math
 import numpy as np
 import torch
 
+from learned.ddpg.losses import mu_penalty_term
 from learned.ddpg.nets import ACTION_DIM, Net, NetShape, State, actor_raw
 
 from .config import FRSVGConfig
@@ -68,7 +69,7 @@ class StochasticPolicy:
         cfg = self.cfg
         if not (cfg.mu_penalty or cfg.entropy_coef):
             return a, state
-        penalty = cfg.mu_penalty * 0.5 * (mu ** 2).mean(dim=-1)
+        penalty = mu_penalty_term(mu, cfg.mu_penalty)
         if cfg.entropy_coef:
             penalty = penalty + cfg.entropy_coef * log_prob(log_std, noise, a)
         return torch.cat([a, penalty[..., None]], dim=-1), state
