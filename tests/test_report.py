@@ -1,6 +1,7 @@
 """Harness re-check and metrics, and the generated report (tables, paper figures, PNGs, config, environment)."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -184,3 +185,33 @@ def test_a_named_setting_other_than_paper_is_not_the_papers_protocol() -> None:
                  Budget(), PAPER_TABLE6_WORLDS)
     ok, why = _follows_table6_protocol(comp, by)
     assert not ok and "`competent` learned-agent setting" in why
+
+
+def test_report_of_several_stores_equals_the_report_of_their_merge(tmp_path: Path) -> None:
+    """``trapbench report --db A --db B --config FILE``: the runs of one experiment file split across
+    two stores (one world each) give the report a single store holding all of them gives, bar the
+    header naming the stores; the inputs are left as they were; a missing store is a clear error."""
+    from evaluation.cli.main import main
+
+    (tmp_path / "rep.toml").write_text(REPORT_EXP)
+    for world in ("evaltest-open", "evaltest-wall"):
+        part = REPORT_EXP.replace('name = "rep"', f'name = "{world}"').replace(
+            'worlds = ["evaltest-open", "evaltest-wall"]', f'worlds = ["{world}"]')
+        with Store(tmp_path / f"{world}.db") as s:
+            run_experiment(validate(parse_experiment(part, f"{world}.toml")), s, jobs=1, show_progress=False)
+        with Store(tmp_path / "all.db") as s:
+            run_experiment(validate(parse_experiment(part, f"{world}.toml")), s, jobs=1, show_progress=False)
+    before = (tmp_path / "evaltest-open.db").read_bytes()
+    both = ["--db", str(tmp_path / "evaltest-open.db"), "--db", str(tmp_path / "evaltest-wall.db")]
+    assert main(["report", *both, "--config", str(tmp_path / "rep.toml"), "-o", str(tmp_path / "two" / "rep.md")]) == 0
+    assert main(["report", "--db", str(tmp_path / "all.db"), "--config", str(tmp_path / "rep.toml"),
+                 "-o", str(tmp_path / "one" / "rep.md")]) == 0
+    two, one = ((tmp_path / n / "rep.md").read_text().splitlines() for n in ("two", "one"))
+    timeless = (lambda lines: [re.sub(r"[\d.]+ (µs|ms|s)\b", "T", x) for i, x in enumerate(lines) if i != 2])
+    assert "from `evaltest-open.db` + `evaltest-wall.db`: " in two[2] and "from `all.db`: " in one[2]
+    assert "0 not run" in two[2]
+    assert timeless(two) == timeless(one)   # the runs were made twice: only their timings differ
+    assert (tmp_path / "evaltest-open.db").read_bytes() == before
+    assert main(["report", *both, "--db", str(tmp_path / "nope.db"), "--config", str(tmp_path / "rep.toml"),
+                 "-o", str(tmp_path / "x.md")]) == 2
+    assert not (tmp_path / "x.md").exists()

@@ -6,6 +6,7 @@ Every output location (``-o``, ``--csv``, ``--arena``) is checked before anythin
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="write the markdown report (and exports) of an experiment in a results store",
                        description="Write the generated markdown report, with PNG figures beside it, of an "
                                    "experiment stored in a results database; optionally export its runs.")
-    p.add_argument("--db", default="results.db", help="results store (default results.db)")
+    p.add_argument("--db", action="append", default=None, metavar="DB",
+                   help="results store (default results.db); give it again to report on the runs of several "
+                        "stores together (read merged, as `trapbench store merge` would, into a temporary store)")
     p.add_argument("--preset", "--experiment", dest="experiment", default=None, metavar="NAME",
                    help="experiment name in the store (default: the one run last)")
     p.add_argument("-o", "--output", default=None, metavar="PATH",
@@ -54,14 +57,29 @@ class ConfigOverlay:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from worldgen.errors import FileFormatError, ParameterError, UnknownNameError
+    dbs = args.db or ["results.db"]
+    for db in dbs:
+        if not Path(db).is_file():
+            from worldgen.errors import FileFormatError
+            raise FileFormatError(db, None, "results store not found (run `trapbench run` first)")
+    if len(dbs) == 1:
+        return _report_store(args, dbs[0], [Path(dbs[0]).name])
+    from ..store_merge import merge
+
+    with tempfile.TemporaryDirectory(prefix="trapbench-report-") as tmp:
+        union = Path(tmp) / "union.db"
+        merge(union, dbs)   # inputs are opened read-only; a conflicting run key is an error naming it
+        return _report_store(args, str(union), [Path(db).name for db in dbs])
+
+
+def _report_store(args: argparse.Namespace, db: str, sources: list[str]) -> int:
+    from worldgen.errors import ParameterError, UnknownNameError
 
     from ..report import experiment_run_keys, write_report
     from ..store import Store
 
-    if not Path(args.db).is_file():
-        raise FileFormatError(args.db, None, "results store not found (run `trapbench run` first)")
-    with Store(args.db, read_only=True) as store:   # a report never writes (nor migrates) its store
+    where = " + ".join(sources)
+    with Store(db, read_only=True) as store:   # a report never writes (nor migrates) its store
         exps = store.experiments()
         if args.list:
             for e in exps:
@@ -73,17 +91,17 @@ def _report(args: argparse.Namespace) -> int:
             store = ConfigOverlay(store, args.config)
             name = store.name
         elif not exps:
-            raise UnknownNameError(f"{args.db}: no experiments stored yet")
+            raise UnknownNameError(f"{where}: no experiments stored yet")
         else:
             name = args.experiment or exps[0]["name"]
         if store.experiment(name) is None:
-            raise UnknownNameError(f"{args.db}: no experiment {name!r}; stored: {', '.join(e['name'] for e in exps)}")
+            raise UnknownNameError(f"{where}: no experiment {name!r}; stored: {', '.join(e['name'] for e in exps)}")
         out = check_output_file(args.output or default_report_path(name))
         if args.csv:
             check_output_file(args.csv, "--csv")
         if args.arena:
             check_output_file(args.arena, "--arena")
-        write_report(store, name, out)
+        write_report(store, name, out, sources)
         console.print(f"report → {out}", highlight=False)
         keys = experiment_run_keys(store, name)
         if args.csv:
