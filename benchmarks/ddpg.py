@@ -4,11 +4,11 @@ in the same run. ``--agent frsvg`` times FRSVG's update (its 4-output actor, the
 the fresh noise drawn from the agents' streams) beside the same DDPG loop.
 
 One update = critic and actor loss on B sequences of T steps per agent, backward, Adam step (the
-target pass included). Random data of the real shapes; sizes from the presets (``cpu``, ``paper``).
+target pass included). Random data of the real shapes; sizes from the presets (:data:`SIZES`).
 Prints updates per second for ``--agents`` agents (agent-updates/s divided by the agents), the
 ratio, the group-size sweep, and the peak resident memory of the process.
 
-    python benchmarks/ddpg.py [--agents 100] [--preset cpu --preset paper] [--groups 1,5,10,20,100]
+    python benchmarks/ddpg.py [--agents 100] [--preset cpu --preset cpu-recurrent --preset paper] [--groups 1,5,10,20,100]
     python benchmarks/ddpg.py --agent frsvg --preset cpu --groups 10,50
 """
 from __future__ import annotations
@@ -29,9 +29,10 @@ from learned.ddpg.trainer import make_optimizer
 from learned.frsvg.losses import frsvg_losses
 from learned.rng import NOISE, AgentStreams
 
-#: (B sequences, T steps) per preset: cpu, its batch of 8 windows of 8 steps after a burn-in of 4;
-#: paper: Table 5's 2N = 40 sequences of 100 steps (whole episodes on a 25 × 25 world).
-SIZES = {"cpu": (8, 12), "paper": (40, 100)}
+#: (B sequences, T steps) per preset: cpu, feed-forward, 100 single transitions; cpu-recurrent and
+#: cpu-v1, 16 and 8 windows of 8 steps after a burn-in of 4; paper: Table 5's 2N = 40 sequences of
+#: 100 steps (whole episodes on a 25 × 25 world).
+SIZES = {"cpu": (100, 1), "cpu-recurrent": (16, 12), "cpu-v1": (8, 12), "paper": (40, 100)}
 
 
 def _data(m: int, b: int, t: int, d: int) -> tuple[torch.Tensor, ...]:
@@ -101,8 +102,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent", choices=("ddpg", "frsvg"), default="ddpg", help="whose batched update (default ddpg)")
     ap.add_argument("--agents", type=int, default=100)
-    ap.add_argument("--preset", action="append", choices=sorted(SIZES), help="repeatable; default cpu and paper")
-    ap.add_argument("--groups", default="1,5,10,20,50,100", help="group sizes to sweep (cpu preset)")
+    ap.add_argument("--preset", action="append", choices=sorted(SIZES), help="repeatable; default cpu, cpu-recurrent and paper")
+    ap.add_argument("--groups", default="1,5,10,20,50,100", help="group sizes to sweep (every preset but paper)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--paper-agents", type=int, default=10,
                     help="agents actually timed at the paper size (rates are per agent, so they scale)")
@@ -111,19 +112,20 @@ def main() -> None:
     import os
 
     print(f"load average {os.getloadavg()[0]:.1f} (CPU time of this process; one thread)")
-    for name in a.preset or ["cpu", "paper"]:
+    for name in a.preset or ["cpu", "cpu-recurrent", "paper"]:
         cfg = (frsvg if a.agent == "frsvg" else ddpg).preset(name)
         shape = NetShape(40, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden)
         own = NetShape(40, cfg.actor_hidden, cfg.lstm, cfg.critic_pre, cfg.critic_hidden, 4 if a.agent == "frsvg" else 2)
         b, t = SIZES[name]
-        m = a.agents if name == "cpu" else min(a.agents, a.paper_agents)
-        groups = [int(g) for g in a.groups.split(",")] if name == "cpu" else [cfg.group_size]
-        ref = reference_rate(shape, cfg, m, b, t, a.repeat if name == "cpu" else 1)
+        small = name != "paper"
+        m = a.agents if small else min(a.agents, a.paper_agents)
+        groups = [int(g) for g in a.groups.split(",")] if small else [cfg.group_size]
+        ref = reference_rate(shape, cfg, m, b, t, a.repeat if small else 1)
         print(f"[{name}] LSTM {cfg.lstm}, actor {cfg.actor_hidden}, B={b} sequences × T={t} steps, {m} agents timed")
-        print(f"  per-agent nn.LSTM loop (DDPG's update): {ref:8.2f} agent-updates/s = {ref / a.agents:.4f} updates/s for "
+        print(f"  per-agent nn.LSTM / nn.Linear loop (DDPG's update): {ref:8.2f} agent-updates/s = {ref / a.agents:.4f} updates/s for "
               f"{a.agents} agents ({1 / ref:.3f} s per agent-update)")
         for g in groups:
-            r = batched_rate(own, cfg, m, min(g, m), b, t, a.repeat if name == "cpu" else 1, a.agent)
+            r = batched_rate(own, cfg, m, min(g, m), b, t, a.repeat if small else 1, a.agent)
             print(f"  batched {a.agent}, groups of {g:3d}: {r:8.2f} agent-updates/s = {r / a.agents:.4f} updates/s for "
                   f"{a.agents} agents ({r / ref:.2f}× the loop)")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -180,8 +180,9 @@ def test_replay_sequences_stay_in_their_episode():
     assert b.train[0, 0].tolist() == [False, False, False]   # a stored state, not fresh: burn-in is not trained
 
 
-def test_agent_independent_of_batch_mates():
-    cfg = preset("cpu", episodes=6, learning_starts=40, update_every=2, group_size=3)
+@pytest.mark.parametrize("name", ["cpu", "cpu-recurrent"])
+def test_agent_independent_of_batch_mates(name):
+    cfg = preset(name, episodes=6, learning_starts=40, update_every=2, group_size=3)
     rc = RewardConfig(model="cumulative", reading="potential")
     alone = train_ddpg(OPEN, cfg, [11], rc)
     mates = train_ddpg(OPEN, cfg, [5, 11, 7], rc)
@@ -195,7 +196,7 @@ def test_agent_independent_of_batch_mates():
 
 
 def test_same_seed_same_result_window_mode():
-    cfg = preset("cpu", episodes=4, learning_starts=40, bptt="window", window=4, burn_in=2, group_size=2)
+    cfg = preset("cpu-recurrent", episodes=4, learning_starts=40, bptt="window", window=4, burn_in=2, group_size=2)
     a = train_ddpg(OPEN, cfg, [1, 2, 3])
     b = train_ddpg(OPEN, cfg, [1, 2, 3])
     assert all(torch.equal(a.params[k], b.params[k]) for k in a.params)
@@ -204,9 +205,11 @@ def test_same_seed_same_result_window_mode():
 
 
 def test_feed_forward_trains_and_evaluates():
-    res = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, lstm=0), [4, 5])
+    res = train_ddpg(OPEN, preset("cpu-v1", episodes=3, learning_starts=20, lstm=0), [4, 5])
     assert res.success.shape == (2, 3) and len(res.rollout.outcomes) == 2 and "lstm.w_ih" not in res.params
-    assert np.nanmin(res.epsilon) >= 0.05 and res.epsilon[0, 0] == 1.0
+    assert np.nanmin(res.epsilon) >= 0.05 and res.epsilon[0, 0] == 1.0   # Table 5's σ 1.0 → 0.05
+    res = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20), [4, 5])
+    assert "lstm.w_ih" not in res.params and np.allclose(res.epsilon, 0.1)   # cpu: σ 0.1 throughout
 
 
 @pytest.mark.parametrize("kw", [{"lstm": -1}, {"bptt": "truncated"}, {"tau": 0.0}, {"tau": 2.0}, {"gamma": 1.5},
@@ -257,7 +260,7 @@ def test_cli_train_ddpg_end_to_end(tmp_path, capsys):
     assert code == 0
     s = json.loads(capsys.readouterr().out)
     assert s["agents"] == 2 and s["reached"] + s["trapped"] + s["crashed"] == 2
-    assert s["config"]["lstm"] == 64 and s["config"]["batch_size"] == 4 and s["reward"]["rs"] == "soft"
+    assert s["config"]["lstm"] == 0 and s["config"]["batch_size"] == 4 and s["reward"]["rs"] == "soft"
     saved = torch.load(out / "actors.pt", weights_only=True)
     assert saved["params"]["out.w"].shape == (2, 64, 2) and np.load(out / "curves.npz")["epsilon"].shape == (2, 3)
 
@@ -277,7 +280,7 @@ def test_random_starts_train_from_drawn_cells_and_evaluate_from_the_world_start(
     start = np.asarray(res.world.cell_to_xy(res.world.start))
     assert res.config.start == "random"
     assert all(np.array_equal(p[0], start) for p in res.rollout.paths)
-    fixed = train_ddpg(OPEN, preset("cpu", episodes=4, learning_starts=20, lstm=8), [3, 4])
+    fixed = train_ddpg(OPEN, preset("cpu", episodes=4, learning_starts=20, lstm=8, start="fixed"), [3, 4])
     assert not np.array_equal(res.steps, fixed.steps)     # other starts, other episodes
 
 
@@ -289,8 +292,12 @@ def test_start_key_of_an_experiment_entry_and_the_cli(capsys):
 
     be = DDPGBackend("ddpg")
     assert be.split({"start": "random"})[0].start == "random"
-    assert "start" not in be.resolved({})["ddpg"]                   # stored run keys stay valid
-    assert be.resolved({"start": "random"})["ddpg"]["start"] == "random"
-    assert main(["train", OPEN, "--agent", "ddpg", "--start", "random", "--agents", "1", "--episodes", "2",
-                 "--json"]) == 0
+    assert "start" not in be.resolved({"preset": "cpu-v1"})["ddpg"]     # at its old value: run keys stay valid
+    assert be.resolved({"preset": "cpu-v1", "start": "random"})["ddpg"]["start"] == "random"
+    assert be.resolved({})["ddpg"]["start"] == "random"                   # the cpu preset's exploring starts
+    assert main(["train", OPEN, "--agent", "ddpg", "--preset", "cpu-v1", "--start", "random", "--agents", "1",
+                 "--episodes", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["config"]["start"] == "random"
+    assert main(["train", OPEN, "--agent", "ddpg", "--start", "fixed", "--agents", "1", "--episodes", "2",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["config"]["start"] == "fixed"

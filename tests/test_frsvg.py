@@ -170,7 +170,7 @@ def test_mean_action_and_exploring_sample():
     obs = torch.rand(2, 1, 1, SHAPE.obs_dim, generator=torch.Generator().manual_seed(2))
     raw = actor_raw(a, SHAPE, obs)[0][:, 0, 0]
     assert torch.allclose(actor(a, SHAPE, obs)[0][:, 0, 0], torch.tanh(raw[:, :2]))
-    cfg = preset("cpu", explore_noise="inside")
+    cfg = preset("cpu-v1", explore_noise="inside")   # Table 5's σ schedule as the cap
     algo = FRSVGAlgorithm(cfg.resolved(load_world(OPEN)))
     done = np.array([0, 150])                        # caps 1.0 and 1 − 0.95 · 150 / 299
     scale = algo.scale(raw, done)
@@ -205,7 +205,7 @@ def test_update_noise_does_not_depend_on_the_trimmed_length():
 
 @pytest.mark.parametrize("bptt", ["episode", "window"])
 def test_agent_independent_of_batch_mates(bptt):
-    cfg = preset("cpu", episodes=5, learning_starts=40, update_every=2, group_size=3, bptt=bptt)
+    cfg = preset("cpu-recurrent", episodes=5, learning_starts=40, update_every=2, group_size=3, bptt=bptt)
     rc = RewardConfig(model="cumulative", reading="potential")
     alone = train_frsvg(OPEN, cfg, [11], rc)
     mates = train_frsvg(OPEN, cfg, [5, 11, 7], rc)
@@ -216,7 +216,7 @@ def test_agent_independent_of_batch_mates(bptt):
 
 
 def test_same_seed_same_result_and_sigma_curve():
-    cfg = preset("cpu", episodes=4, learning_starts=40, group_size=2)
+    cfg = preset("cpu-v1", episodes=4, learning_starts=40, group_size=2)
     a = train_frsvg(OPEN, cfg, [1, 2, 3])
     b = train_frsvg(OPEN, cfg, [1, 2, 3])
     assert all(torch.equal(a.params[k], b.params[k]) for k in a.params)
@@ -233,13 +233,16 @@ def test_feed_forward_trains_and_evaluates():
 
 
 def test_presets_read_fast_as_windows_from_the_stored_state():
-    paper, cpu = preset("paper"), preset("cpu")
-    assert paper.bptt == cpu.bptt == "window" and paper.update_every == 1 and cpu.update_every == 4
-    assert paper.lstm == 256 and paper.tau == 0.001 and cpu.lstm == 64 and cpu.window == 8
+    paper, rec, cpu = preset("paper"), preset("cpu-recurrent"), preset("cpu")
+    assert paper.bptt == rec.bptt == "window" and paper.update_every == 1 and rec.update_every == 4
+    assert paper.lstm == 256 and paper.tau == 0.001 and rec.lstm == 64 and rec.window == 8
+    assert cpu.lstm == 0 and cpu.update_every == 1 and cpu.sigma_start == cpu.sigma_min == 0.1   # feed-forward
     assert math.isclose(math.exp(paper.log_std_min), 0.05) and paper.log_std_init == 0.0
     # the paper preset is RSVG(0) as read; the cpu preset takes the two options it learns with (docs/frsvg.md)
     assert (paper.explore_noise, paper.entropy_coef, paper.mu_penalty) == ("inside", 0.0, 0.0)
-    assert (cpu.explore_noise, cpu.entropy_coef, cpu.mu_penalty) == ("after", 0.01, 0.0)
+    assert (cpu.explore_noise, cpu.entropy_coef, cpu.mu_penalty) == ("after", 0.0, 1e-3)
+    assert (rec.explore_noise, rec.entropy_coef) == ("after", 0.0)
+    assert (preset("cpu-v1").explore_noise, preset("cpu-v1").entropy_coef) == ("after", 0.01)
 
 
 @pytest.mark.parametrize("kw", [{"log_std_min": 0.0}, {"log_std_init": float("inf")}, {"sigma_min": 0.0},

@@ -112,8 +112,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="gradient updates between target copies (default 250; ddpg/frsvg: between soft updates, K)")
     p.add_argument("--alpha", type=float, default=None,
                    help="qlearning: learning rate α of the tabular update, in (0, 1] (default 0.1)")
-    p.add_argument("--preset", choices=("paper", "cpu"), default=None,
-                   help="ddpg/frsvg: network and training sizes (learned.ddpg.PRESETS, learned.frsvg.PRESETS; default cpu; "
+    p.add_argument("--preset", choices=("paper", "cpu", "cpu-recurrent", "cpu-v1"), default=None,
+                   help="ddpg/frsvg: network and training settings (learned.ddpg.PRESETS, learned.frsvg.PRESETS; "
+                        "default cpu: feed-forward 2 x 64, sigma 0.1, uniform warm-up, exploring starts, 400 episodes; "
+                        "cpu-recurrent: the same with LSTM 64 on windows; cpu-v1: the first cpu preset; "
                         "paper: Table 5, days per agent)")
     p.add_argument("--bptt", choices=("episode", "window"), default=None,
                    help="ddpg/frsvg: BPTT over whole episodes (RDPG) or over windows from the stored state after a burn-in "

@@ -48,7 +48,7 @@ def configs(args: argparse.Namespace) -> tuple[Any, Any]:
     if given:
         raise ParameterError(f"{', '.join(given)}: grid-agent options; {flag} does not take them")
     if args.settings != "paper":
-        raise ParameterError(f"--settings names the grid agents' settings; {flag} takes --preset paper|cpu")
+        raise ParameterError(f"--settings names the grid agents' settings; {flag} takes --preset paper|cpu|cpu-recurrent|cpu-v1")
     if args.rs_reading != "markov":
         raise ParameterError("the continuous world implements only the markov RS reading")
     if isinstance(args.step_cap, str):

@@ -8,10 +8,12 @@ critic networks" while Algorithm 3 uses τ as the soft-update rate of the target
 update θ' ← τθ + (1 − τ)θ'). K, the "steps delay of target networks update", is read as: the
 soft update runs once every K gradient updates (``target_every``).
 
-Two presets (:data:`PRESETS`): ``paper`` (the sizes above, actor 40 → 256 → 256 → LSTM 256 → 2,
-whole-episode BPTT) and ``cpu`` (chosen by measurement so a 100-agent cell trains in ≤ 20 min on
-one core; docs/ddpg.md gives both side by side). ``lstm = 0`` is the feed-forward mode (the MLP on
-the current observation), any ``lstm > 0`` the recurrent mode.
+Presets (:data:`PRESETS`): ``paper`` (the sizes above, actor 40 → 256 → 256 → LSTM 256 → 2,
+whole-episode BPTT), ``cpu`` (feed-forward, chosen by measurement: the setting under which the
+traditional control learns the open world), ``cpu-recurrent`` (the same exploration, recurrent) and
+``cpu-v1`` (the first cpu preset); docs/ddpg.md gives them side by side with what each measured.
+``lstm = 0`` is the feed-forward mode (the MLP on the current observation), any ``lstm > 0`` the
+recurrent mode.
 """
 from __future__ import annotations
 
@@ -162,13 +164,31 @@ class DDPGConfig(ActorCriticConfig):
     exploration noise (Table 5's σ 1.0 → 0.05)."""
 
 
+#: The recurrent sizes of the first ``cpu`` preset (now ``cpu-v1``), kept by ``cpu-recurrent``.
+_RECURRENT_CPU: dict[str, Any] = {
+    "actor_hidden": (64, 64), "lstm": 64, "critic_pre": (64,), "critic_hidden": (64,),
+    "bptt": "window", "window": 8, "burn_in": 4, "capacity": 100_000, "group_size": 50,
+}
+#: Exploration and update settings of SB3's TD3 / DDPG examples that made the traditional control
+#: learn (docs/ddpg.md, "Presets"): σ 0.1 constant, 1000 uniform warm-up steps, Adam 1e-3 for both
+#: networks, τ 0.005 every update; with exploring starts and the μ penalty against the saturated hover.
+_EXPLORING: dict[str, Any] = {
+    "sigma_start": 0.1, "sigma_min": 0.1, "warmup": "uniform", "learning_starts": 1000,
+    "lr_actor": 1e-3, "lr_critic": 1e-3, "tau": 0.005, "target_every": 1,
+    "start": "random", "mu_penalty": 1e-3, "episodes": 400,
+}
 #: The named presets: config keys -> values over the defaults (docs/ddpg.md, "Presets").
+#: ``cpu`` is what experiments run: feed-forward 2 × 64, 100 transitions every step. ``cpu-recurrent``
+#: the same exploration in the recurrent mode (LSTM 64, windows of 8 after 4, 16 sequences every 4
+#: steps). ``cpu-v1`` is the first cpu preset (Table 5's σ 1.0 → 0.05 from the fixed start, 300
+#: episodes), kept so docs/ddpg.md's measurements of it can be repeated.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "cpu": {"actor_hidden": (64, 64), "lstm": 64, "critic_pre": (64,), "critic_hidden": (64,),
-            "bptt": "window", "window": 8, "burn_in": 4, "batch_size": 8, "capacity": 100_000, "update_every": 4,
-            "lr_actor": 1e-4, "lr_critic": 1e-3, "tau": 0.005, "target_every": 1, "episodes": 300,
-            "learning_starts": 500, "group_size": 50},
+    "cpu": {**_EXPLORING, "actor_hidden": (64, 64), "lstm": 0, "critic_hidden": (64, 64), "batch_size": 100,
+            "capacity": 100_000, "update_every": 1, "group_size": 50},
+    "cpu-recurrent": {**_RECURRENT_CPU, **_EXPLORING, "batch_size": 16, "update_every": 4},
+    "cpu-v1": {**_RECURRENT_CPU, "batch_size": 8, "update_every": 4, "lr_actor": 1e-4, "lr_critic": 1e-3,
+               "tau": 0.005, "target_every": 1, "episodes": 300, "learning_starts": 500},
 }
 
 

@@ -28,10 +28,9 @@ from .trainer import BatchedDDPGTrainer
 
 
 def toolkit_config(steps: int):
-    """The toolkit's feed-forward DDPG at the module docstring's settings."""
-    return preset("cpu", lstm=0, actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=100, update_every=1,
-                  tau=0.005, target_every=1, lr_actor=1e-3, lr_critic=1e-3, sigma_start=0.1, sigma_min=0.1,
-                  learning_starts=1000, warmup="uniform", episodes=steps, capacity=1_000_000)
+    """The toolkit's feed-forward DDPG at the module docstring's settings: the ``cpu`` preset (which
+    is SB3's settings) from the world's start and without the μ penalty, SB3 having neither."""
+    return preset("cpu", start="fixed", mu_penalty=0.0, episodes=steps, capacity=1_000_000)
 
 
 def run_toolkit(world: str, reward: str, seeds: list[int], steps: int) -> list[dict]:

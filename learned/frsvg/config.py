@@ -20,9 +20,13 @@ Three options that are not RSVG(0)'s, all off by default (docs/frsvg.md, "Whose 
 whose each is and what it measured): ``mu_penalty`` (a penalty on the mean before the squash, as
 the original SAC's), ``explore_noise = "after"`` (exploring with the noise after the squash; the
 update's reparameterised sample is unchanged) and ``entropy_coef`` (an entropy bonus in the actor
-loss with a fixed coefficient). The ``cpu`` preset turns two of them on (``explore_noise =
-"after"``, ``entropy_coef = 0.01``): without them FRSVG reached the goal of the open 12 × 12 world
-in 0 of 20 agents, with them in 20 of 20 (docs/frsvg.md). The ``paper`` preset stays RSVG(0) as read.
+loss with a fixed coefficient). The ``cpu`` preset is DDPG's (feed-forward, σ cap 0.1, uniform
+warm-up, exploring starts, the μ penalty) with ``explore_noise = "after"`` and no entropy bonus:
+on the open 12 × 12 world with the traditional reward it reached the goal with 19 of 20 agents, 10
+of 20 with ``entropy_coef = 0.01`` (docs/frsvg.md). ``cpu-recurrent`` is the same exploration in
+the recurrent mode; ``cpu-v1`` the first cpu preset (DDPG's ``cpu-v1`` with noise after the squash
+and ``entropy_coef = 0.01``: 20 of 20 with the cumulative reward, 0 of 20 with the traditional one).
+The ``paper`` preset stays RSVG(0) as read.
 """
 from __future__ import annotations
 
@@ -79,7 +83,9 @@ class FRSVGConfig(ActorCriticConfig):
 #: The named presets: config keys -> values over the defaults (module docstring, docs/frsvg.md).
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {**DDPG_PRESETS["paper"], "bptt": "window", "window": 20, "burn_in": 10, "update_every": 1},
-    "cpu": {**DDPG_PRESETS["cpu"], "explore_noise": "after", "entropy_coef": 0.01},
+    "cpu": {**DDPG_PRESETS["cpu"], "explore_noise": "after"},
+    "cpu-recurrent": {**DDPG_PRESETS["cpu-recurrent"], "explore_noise": "after"},
+    "cpu-v1": {**DDPG_PRESETS["cpu-v1"], "explore_noise": "after", "entropy_coef": 0.01},
 }
 
 
