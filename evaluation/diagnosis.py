@@ -92,6 +92,7 @@ class RowSettings:
     agent: tuple[tuple[str, str], ...]
     keep: str = "final"
     converge: tuple[str, int, float] = ("training", 20, 0.8)   # rule, window, threshold
+    continuous: bool = False   # a continuous-world agent (DDPG, FRSVG): the exact columns are the grid MDP's
 
 
 def row_settings(entry: Any) -> RowSettings | None:
@@ -114,7 +115,7 @@ def row_settings(entry: Any) -> RowSettings | None:
     return RowSettings(reward, agent.crash, agent.step_cap, getattr(agent, "start", "fixed"), int(agent.episodes),
                        (("algo", entry.name), *key), getattr(agent, "keep", "final"),
                        (getattr(agent, "converge_on", "training"), int(getattr(agent, "converge_window", 20)),
-                        float(getattr(agent, "converge_threshold", 0.8))))
+                        float(getattr(agent, "converge_threshold", 0.8))), hasattr(agent, "lstm"))
 
 
 def training_rule_episodes(store: Any, runs: list[dict[str, Any]], window: int, threshold: float) -> list[int | None]:
@@ -160,13 +161,16 @@ def control_of(entry: Any, settings: dict[str, RowSettings | None], entries: lis
     return None
 
 
-def reading_line(optimum: Outcome, found: int | None, n: int, p: float, episodes: int,
+def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, episodes: int,
                  control: tuple[int, int] | None, reached: int, trapped: int) -> str:
-    """The one-line reading of a learned row (:func:`evidence_section` gives the rules)."""
+    """The one-line reading of a learned row (:func:`evidence_section` gives the rules); ``p`` is
+    None for a continuous agent, whose exploration the grid's ε = 1 walk does not describe."""
     if optimum is not Outcome.REACHED:
         return f"trap made by the reward: its exact optimum is {optimum.value}"
-    never = found == 0 if found is not None else p * episodes < 0.05
+    never = found == 0 if found is not None else p is not None and p * episodes < 0.05
     if never:
+        if p is None:
+            return "exploration: the goal was never found in training"
         return (f"exploration: the goal was never found in training (ε = 1 finds it once in {1 / p:.2g} episodes)"
                 if p > 0 else "exploration: the goal cannot be found (probability 0)")
     if control is not None and control[1] and control[0] < CONTROL_REACHES * control[1]:
@@ -225,15 +229,17 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
             ctrl_s = "—" if control is None else ("this row" if ctrl is e else f"{control[0]}/{control[1]}")
             opt = cols.optimum
-            opt_s = f"{cols.outcome.value} ({opt.moves} moves)"
+            opt_s = f"{cols.outcome.value} ({opt.moves} moves{', grid MDP' if s.continuous else ''})"
+            p = None if s.continuous else cols.reach.probability
+            p_s = "— (continuous)" if p is None else f"{p:.2g}"
             found_s = "—" if found is None else f"{found}/{n}"
             fin = final_weights_reached(store, rs)
             fin_s = "—" if fin is None else f"{fin[0]}/{fin[1]}"
-            line = reading_line(cols.outcome, found, n, cols.reach.probability, s.episodes, control, reached, trapped)
+            line = reading_line(cols.outcome, found, n, p, s.episodes, control, reached, trapped)
             if s.keep == "best" and fin is not None and fin[0] < fin[1]:
                 line += f"; by the final weights {fin[1] - fin[0]}/{fin[1]} do not reach"
             L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {s.keep} | {fin_s} | {ctrl_s} | {opt_s} | "
-                     f"{cols.reach.probability:.2g} | {found_s} | {line} |")
+                     f"{p_s} | {found_s} | {line} |")
     L.append("")
     L.append(f"Readings, in this order: *trap made by the reward* when the exact optimum does not reach; "
              f"*exploration* when no agent ever ended a training episode at the goal (without stored curves: when "
@@ -241,3 +247,10 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
              f"fewer than {100 * CONTROL_REACHES:.0f} % of the control's agents reached; otherwise *learning* "
              f"(trapped agents although the optimum reaches and the goal was found) or *learns*.")
     L.append("")
+    if any(settings[e.label].continuous for e in rows):
+        L.append("For the continuous-world agents (DDPG, FRSVG) the exact optimum is the grid MDP's (8-connected "
+                 "moves between cell centres under the same reward, crash mode and step cap): a proxy for whether "
+                 "the reward itself makes a trap, not the continuous optimum. No exploration probability is given "
+                 "for them: their exploration (Gaussian action noise, exploring starts) is not the grid's ε = 1 "
+                 "walk, so whether training found the goal is read from their stored training curves.")
+        L.append("")

@@ -41,6 +41,16 @@ def test_reading_rules_in_order():
         "learning: the optimum reaches and the goal is found, yet 7/10 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 10, 0) == "learns: 10/10 reached"
     assert reading_line(R, 10, 10, 0.02, 300, None, 10, 0).endswith("(no positive control in this experiment)")
+    # a continuous agent has no exploration probability: only its training curves say it never found the goal
+    assert reading_line(R, 0, 10, None, 300, (9, 10), 0, 10) == "exploration: the goal was never found in training"
+    assert reading_line(R, None, 10, None, 300, (9, 10), 0, 10).startswith("learning")
+
+
+def test_continuous_rows_are_marked_so_their_exact_columns_read_as_the_grid_mdps():
+    exp = validate(parse_experiment(EXP.replace('algo = "evaltest-toy"', 'algo = "ddpg"'), "diag.toml"))
+    settings = {e.label: row_settings(e) for e in exp.entries if e.kind == "agent"}
+    assert settings["toy"].continuous and settings["toy"].start == "random"   # the cpu preset's exploring starts
+    assert not any(settings[k].continuous for k in settings if k != "toy")
 
 
 EXP = """
