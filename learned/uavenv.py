@@ -72,6 +72,9 @@ ENV_ID = "trapbench/UAVNav-v0"
 CrashMode = Literal["end", "refuse"]
 MapMode = Literal["known", "observed"]
 StartMode = Literal["fixed", "random"]
+#: The position inputs: ``position``, the paper's x / W and y / H; ``rowcol``, those and a one-hot
+#: of the column and of the row the UAV is in (W + H more inputs; the grid agents' ``rowcol``).
+InputMode = Literal["position", "rowcol"]
 OBS_DIM_EXTRA = 4  # speed, x, y, z
 
 
@@ -89,6 +92,7 @@ class UAVConfig:
     crash: CrashMode = "end"
     map: MapMode = "known"
     start: StartMode = "fixed"
+    inputs: InputMode = "position"
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -110,6 +114,8 @@ class UAVConfig:
             raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
         if self.start not in ("fixed", "random"):
             raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
+        if self.inputs not in ("position", "rowcol"):
+            raise ParameterError(f"inputs must be 'position' or 'rowcol', got {self.inputs!r}")
         if not isinstance(self.reward, RewardConfig):
             raise ParameterError(f"reward must be a learned.rewards.RewardConfig, got {type(self.reward).__name__}")
 
@@ -278,7 +284,8 @@ class UAVCore:
             from .observed_map import ObservedMaps
 
             self.observed = ObservedMaps(world.occ, config.reward.segmentation, world.goal, int(agents))
-        self.obs_dim = config.rays + OBS_DIM_EXTRA
+        self.rowcol = config.inputs == "rowcol"
+        self.obs_dim = config.rays + OBS_DIM_EXTRA + ((H + W) if self.rowcol else 0)
         self.agents = int(agents)
         self.pos = np.repeat(self.start_xy[None], self.agents, axis=0)
         self.speed = np.zeros(self.agents)
@@ -304,10 +311,20 @@ class UAVCore:
 
     def observations(self) -> np.ndarray:
         """(agents, 40) float32 observation of every agent (module docstring); positions are inside
-        the map, so x / W and y / H are in [0, 1]."""
-        out = np.empty((self.agents, self.obs_dim), dtype=np.float32)
+        the map, so x / W and y / H are in [0, 1]. With ``inputs = rowcol`` (agents, 40 + W + H): a
+        one-hot of the column (x) and of the row (y) of the cell the UAV's centre is in follows."""
+        base = self.config.rays + OBS_DIM_EXTRA
+        out = np.zeros((self.agents, self.obs_dim), dtype=np.float32)
         _observations(self.readings, self.speed, self.pos, self.sensor_range, self.v_max, self.cw.width,
-                      self.cw.height, 1.0 if self.z > 0 else 0.0, out)
+                      self.cw.height, 1.0 if self.z > 0 else 0.0, out[:, :base] if self.rowcol else out)
+        if self.rowcol:
+            H, W = self.world.shape
+            s = self.world.cell_size
+            col = np.clip(np.floor(self.pos[:, 0] / s).astype(np.int64), 0, W - 1)
+            row = np.clip(np.floor(self.pos[:, 1] / s).astype(np.int64), 0, H - 1)
+            agents = np.arange(self.agents)
+            out[agents, base + col] = 1.0
+            out[agents, base + W + row] = 1.0
         return out
 
     def values(self, xy: np.ndarray, start: bool = False, rows: np.ndarray | None = None) -> np.ndarray:

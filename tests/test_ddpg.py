@@ -301,3 +301,28 @@ def test_start_key_of_an_experiment_entry_and_the_cli(capsys):
     assert main(["train", OPEN, "--agent", "ddpg", "--start", "fixed", "--agents", "1", "--episodes", "2",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["config"]["start"] == "fixed"
+
+
+def test_rowcol_inputs_add_a_one_hot_column_and_row_and_reach_the_planner(tmp_path):
+    """``inputs = rowcol``: the paper's 40 inputs unchanged, then a one-hot of the cell's column
+    (x) and row (y); the trained actors' first layer reads 40 + W + H inputs, and the harness's
+    rollout through the planner (its own env, built from the run's config) is the trainer's."""
+    from learned.uavenv import UAVConfig, UAVCore
+    from worldgen.registry import load_world
+
+    world = load_world("env1")
+    plain, rc = UAVCore(world, 2, UAVConfig()), UAVCore(world, 2, UAVConfig(inputs="rowcol"))
+    rc.pos[1] = [7.9, 20.2]                                  # column 7, row 20 (x = column, y = row)
+    o, p = rc.observations(), plain.observations()
+    assert o.shape == (2, 40 + 26 + 26) and np.array_equal(o[0, :40], p[0])
+    assert o[0, 40:].nonzero()[0].tolist() == [2, 26 + 12]   # the start (12, 2): column 2, row 12
+    assert o[1, 40:].nonzero()[0].tolist() == [7, 26 + 20] and o[:, 40:].sum() == 4
+    direct = train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20, inputs="rowcol"), [0, 1])
+    assert direct.params["fc0.w"].shape == (2, 40 + 12 + 12, 64)
+    assert_entry_stores_trainer_rollouts(tmp_path, EXP.replace('lstm = 8 }', 'lstm = 0, inputs = "rowcol" }'),
+                                         "ddpg", train_ddpg(OPEN, preset("cpu", episodes=3, learning_starts=20,
+                                                                         lstm=0, inputs="rowcol"), [0, 1],
+                                                            RewardConfig(model="cumulative", reading="potential",
+                                                                         rs="soft")), OPEN)
+    with pytest.raises(ParameterError):
+        DDPGConfig(inputs="onehot")

@@ -104,8 +104,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dqn/ddqn/sb3-dqn/ddpg/frsvg: environment steps between gradient updates (default 1; competent 4; "
                         "ddpg/frsvg cpu 4)")
     p.add_argument("--inputs", choices=("position", "rowcol"), default=None,
-                   help="dqn/ddqn/sb3-dqn: the position input, [x, y] (default) or a one-hot row and column "
-                        "(H + W inputs; competent)")
+                   help="the position input: [x, y] (default) or a one-hot row and column (H + W inputs; the grid "
+                        "agents' competent setting; ddpg/frsvg keep the paper's 40 inputs and add it after them)")
     p.add_argument("--batch-size", type=int, default=None, help="mini-batch (default 2N, N = max side; ddpg/frsvg: sequences)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-3; ddpg/frsvg: actor and critic)")
     p.add_argument("--target-update", type=int, default=None,

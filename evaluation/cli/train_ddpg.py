@@ -26,12 +26,13 @@ from worldgen.errors import ParameterError
 #: Grid-agent options the continuous agents refuse (dest, flag).
 GRID_ONLY = (("head", "--head"), ("eps_start", "--eps-start"), ("eps_min", "--eps-end"),
              ("eps_step", "--eps-step"), ("eval_every", "--eval-every"), ("converge_on", "--converge-on"),
-             ("keep", "--keep"), ("alpha", "--alpha"), ("jobs", "--jobs"), ("inputs", "--inputs"))
+             ("keep", "--keep"), ("alpha", "--alpha"), ("jobs", "--jobs"))
 #: Options given as config keys (option dest -> config key).
 KEYS = {"reading": "reading", "goal_phi": "goal_phi", "rs": "rs", "C": "C", "l": "l", "omega": "omega",
         "rho": "rho", "region": "region", "parts": "parts", "gamma": "gamma", "episodes": "episodes",
         "crash": "crash", "step_cap": "step_cap", "update_every": "update_every", "batch_size": "batch_size",
-        "target_update": "target_every", "bptt": "bptt", "map": "map", "start": "start"}
+        "target_update": "target_every", "bptt": "bptt", "map": "map", "start": "start",
+        "inputs": "inputs"}
 
 
 def backend(agent: str) -> Any:

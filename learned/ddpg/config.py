@@ -70,6 +70,7 @@ class ActorCriticConfig:
     crash: Literal["end", "refuse"] = "end"
     map: Literal["known", "observed"] = "known"
     start: Literal["fixed", "random"] = "fixed"    # training episodes: the world's start or exploring starts
+    inputs: Literal["position", "rowcol"] = "position"   # rowcol: + one-hot column and row (learned.uavenv.InputMode)
     group_size: int = 10                         # agents per stacked group (cache working set)
     converge_window: int = 20
     converge_threshold: float = 0.8
@@ -117,6 +118,8 @@ class ActorCriticConfig:
             raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
         if self.start not in ("fixed", "random"):
             raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
+        if self.inputs not in ("position", "rowcol"):
+            raise ParameterError(f"inputs must be 'position' or 'rowcol', got {self.inputs!r}")
         if not 0.0 < self.converge_threshold <= 1.0:
             raise ParameterError(f"converge_threshold must be in (0, 1], got {self.converge_threshold!r}")
 

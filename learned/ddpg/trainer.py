@@ -60,7 +60,8 @@ from .replay import SequenceReplay
 def uav_config(cfg: ActorCriticConfig, reward: RewardConfig) -> UAVConfig:
     """The continuous world's settings an actor-critic config trains in (its ``start`` included;
     the evaluation rollouts replace it by the world's start)."""
-    return UAVConfig(step_cap=cfg.step_cap, crash=cfg.crash, map=cfg.map, start=cfg.start, reward=reward)
+    return UAVConfig(step_cap=cfg.step_cap, crash=cfg.crash, map=cfg.map, start=cfg.start, inputs=cfg.inputs,
+                     reward=reward)
 
 
 def net_shape(cfg: ActorCriticConfig, obs_dim: int, actor_out: int = ACTION_DIM) -> NetShape:
