@@ -187,8 +187,8 @@ _EXPLORING: dict[str, Any] = {
 #: episodes), kept so docs/ddpg.md's measurements of it can be repeated.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "cpu": {**_EXPLORING, "actor_hidden": (64, 64), "lstm": 0, "critic_hidden": (64, 64), "batch_size": 100,
-            "capacity": 100_000, "update_every": 1, "group_size": 50},
+    "cpu": {**_EXPLORING, "actor_hidden": (64, 64), "lstm": 0, "critic_pre": (64,), "critic_hidden": (64, 64),
+            "batch_size": 100, "capacity": 100_000, "update_every": 1, "group_size": 50},
     "cpu-recurrent": {**_RECURRENT_CPU, **_EXPLORING, "batch_size": 16, "update_every": 4},
     "cpu-v1": {**_RECURRENT_CPU, "batch_size": 8, "update_every": 4, "lr_actor": 1e-4, "lr_critic": 1e-3,
                "tau": 0.005, "target_every": 1, "episodes": 300, "learning_starts": 500},
