@@ -202,3 +202,21 @@ def test_bad_jobs_value_is_a_clear_error(tmp_path: Path) -> None:
 
     with pytest.raises(ParameterError, match="--jobs must be at least 1"):
         run_experiment(validate(parse_experiment(EXP, "e")), Store(tmp_path / "x.db"), jobs=0, show_progress=False)
+
+
+def test_a_run_world_by_world_stores_the_runs_of_the_whole_experiment(tmp_path: Path) -> None:
+    from worldgen.errors import ParameterError
+
+    exp = validate(parse_experiment(EXP, "e"))
+    part = exp.only_worlds(["evaltest-wall"])
+    assert {c.world for c in part.cells()} == {"evaltest-wall"}
+    assert part.n_runs() == exp.n_runs() // 2 and part.config_hash == exp.config_hash
+    store = Store(tmp_path / "s.db")
+    run_experiment(part, store, jobs=1, show_progress=False)
+    assert {r["world"] for r in store.runs()} == {"evaltest-wall"}
+    work, skipped = pending_work(exp, store)                # the whole file: the open world is left
+    assert {c.world for c, _ in work} == {"evaltest-open", "evaltest-wall"}   # boom's error rows rerun
+    assert sum(len(s) for c, s in work if c.world == "evaltest-open") == exp.n_runs() // 2
+    assert skipped == exp.n_runs() // 2 - 1
+    with pytest.raises(ParameterError, match="'nowhere' is not among its worlds"):
+        exp.only_worlds(["evaltest-open", "nowhere"])
