@@ -34,19 +34,20 @@ from .harness import recheck, world_context
 
 @dataclass(frozen=True)
 class ExactColumns:
-    """The optimum (outcome as the harness scores it, the solver's result) and the reach probability."""
+    """The optimum (outcome as the harness scores it, the solver's result) and the reach probability
+    (None where it was not asked for: a continuous agent's exploration is not the grid's walk)."""
 
     world: str
     outcome: Outcome
     optimum: Optimum
-    reach: Reach
+    reach: Reach | None
 
     def to_json(self) -> dict[str, Any]:
         opt = self.optimum.summary()
         opt["outcome"] = self.outcome.value
         opt["astar_cells"] = opt["astar_cells"] if math.isfinite(opt["astar_cells"]) else None
         opt["path"] = [[int(r), int(c)] for r, c in self.optimum.path]
-        return {"world": self.world, "optimum": opt, "reach": self.reach.summary()}
+        return {"world": self.world, "optimum": opt, "reach": None if self.reach is None else self.reach.summary()}
 
 
 def harness_outcome(spec: str, opt: Optimum) -> Outcome:
@@ -63,12 +64,12 @@ def harness_outcome(spec: str, opt: Optimum) -> Outcome:
 
 @functools.lru_cache(maxsize=256)
 def exact_columns(spec: str, reward: RewardConfig, crash: str = "end", step_cap: Any = None,
-                  start: str = "fixed") -> ExactColumns:
-    """The exact optimum and the random walk's reach probability of ``spec`` under these settings."""
+                  start: str = "fixed", *, reach: bool = True) -> ExactColumns:
+    """The exact optimum of ``spec`` under these settings and (``reach``) the random walk's reach probability."""
     world = world_context(spec).world
     opt = solve(world, reward, crash=crash, step_cap=step_cap)
     return ExactColumns(spec, harness_outcome(spec, opt), opt,
-                        reach_probability(world, crash=crash, step_cap=step_cap, start=start))
+                        reach_probability(world, crash=crash, step_cap=step_cap, start=start) if reach else None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -100,6 +101,8 @@ def row_settings(entry: Any) -> RowSettings | None:
     agents' backends); None when it is not a grid-MDP agent or its backend is not installed."""
     from dataclasses import fields
 
+    from learned.ddpg.config import ActorCriticConfig
+
     from .harness import _backend
 
     try:
@@ -115,7 +118,7 @@ def row_settings(entry: Any) -> RowSettings | None:
     return RowSettings(reward, agent.crash, agent.step_cap, getattr(agent, "start", "fixed"), int(agent.episodes),
                        (("algo", entry.name), *key), getattr(agent, "keep", "final"),
                        (getattr(agent, "converge_on", "training"), int(getattr(agent, "converge_window", 20)),
-                        float(getattr(agent, "converge_threshold", 0.8))), hasattr(agent, "lstm"))
+                        float(getattr(agent, "converge_threshold", 0.8))), isinstance(agent, ActorCriticConfig))
 
 
 def training_rule_episodes(store: Any, runs: list[dict[str, Any]], window: int, threshold: float) -> list[int | None]:
@@ -224,13 +227,13 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             if ctrl is not None:
                 cr = ok(ctrl.label, w)
                 control = (sum(r["outcome"] == "reached" for r in cr), len(cr)) if cr else None
-            cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start)
+            cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start, reach=not s.continuous)
             counts = store.success_counts(r["run_key"] for r in rs)
             found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
             ctrl_s = "—" if control is None else ("this row" if ctrl is e else f"{control[0]}/{control[1]}")
             opt = cols.optimum
             opt_s = f"{cols.outcome.value} ({opt.moves} moves{', grid MDP' if s.continuous else ''})"
-            p = None if s.continuous else cols.reach.probability
+            p = None if cols.reach is None else cols.reach.probability
             p_s = "— (continuous)" if p is None else f"{p:.2g}"
             found_s = "—" if found is None else f"{found}/{n}"
             fin = final_weights_reached(store, rs)

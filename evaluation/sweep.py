@@ -113,7 +113,8 @@ def optimum_share(sweep: Sweep, panel: Panel, level: Any, settings: Any) -> tupl
     from .diagnosis import exact_columns
 
     ws = sweep.worlds_at(panel, level)
-    hits = sum(exact_columns(w, settings.reward, settings.crash, settings.step_cap, settings.start).outcome
+    hits = sum(exact_columns(w, settings.reward, settings.crash, settings.step_cap, settings.start,
+                             reach=False).outcome
                is Outcome.REACHED for w in ws)
     return hits, len(ws)
 

@@ -27,6 +27,9 @@ def test_exact_columns_rescored_by_the_harness():
     assert pot.reach.step_cap == 400 and pot.reach.probability == pytest.approx(0.154, abs=0.001)
     d = pot.to_json()
     assert d["optimum"]["outcome"] == "reached" and d["reach"]["start"] == "random"
+    bare = exact_columns("fig13", RewardConfig(model="cumulative", reading="potential"), "refuse", "HW", "random",
+                         reach=False)
+    assert bare.reach is None and bare.to_json()["reach"] is None and bare.optimum.moves == 32
 
 
 def test_reading_rules_in_order():

@@ -1,6 +1,8 @@
 """Experiment files: parsing, clear errors, seeds, run keys, validation against what exists."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 import eval_plugin  # noqa: F401  (registers the test worlds and planners)
@@ -152,3 +154,18 @@ def test_presets_parse_and_load_by_name(tmp_path) -> None:
     f = tmp_path / "mine.toml"
     f.write_text(BASIC)
     assert load_experiment(str(f)).name == "basic"
+
+
+def test_the_split_competent_table6_configs_plan_exactly_the_whole_files_runs() -> None:
+    """reports/configs/table6-competent-*.toml split table6-competent.toml over four stores; together
+    they must plan the same runs (by run key), each exactly once, or the merged report has holes."""
+    root = Path(__file__).resolve().parent.parent / "reports" / "configs"
+
+    def keys(name: str) -> list[str]:
+        exp = validate(load_experiment(str(root / name)))
+        return [k for c in exp.cells() if c.entry.kind == "agent" for k in map(c.run_key, c.seeds)]
+
+    parts = [keys(f"table6-competent-{p}.toml") for p in ("trap-worlds", "dqn-env2-4", "ddqn-trap-worlds", "ddqn-env2-4")]
+    whole = keys("table6-competent.toml")
+    assert len(whole) == 7000 and sum(map(len, parts)) == len(whole)
+    assert set().union(*map(set, parts)) == set(whole)
