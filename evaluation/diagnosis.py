@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -164,6 +164,20 @@ def control_of(entry: Any, settings: dict[str, RowSettings | None], entries: lis
     return None
 
 
+def no_rs_sibling(entry: Any, settings: dict[str, RowSettings | None], entries: list[Any]) -> Any | None:
+    """The same learner, settings and cumulative reward as ``entry`` without region segmentation (the
+    entry itself when it has none), or None: the RS rows' control where the traditional one fails."""
+    mine = settings.get(entry.label)
+    if mine is None or mine.reward.model != "cumulative":
+        return None
+    want = replace(mine.reward, rs="none", rs_reading="markov")
+    for e in [entry, *entries]:
+        s = settings.get(e.label)
+        if s is not None and s.reward == want and s.agent == mine.agent:
+            return e
+    return None
+
+
 def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, episodes: int,
                  control: tuple[int, int] | None, reached: int, trapped: int) -> str:
     """The one-line reading of a learned row (:func:`evidence_section` gives the rules); ``p`` is
@@ -177,6 +191,9 @@ def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, e
         return (f"exploration: the goal was never found in training (ε = 1 finds it once in {1 / p:.2g} episodes)"
                 if p > 0 else "exploration: the goal cannot be found (probability 0)")
     if control is not None and control[1] and control[0] < CONTROL_REACHES * control[1]:
+        if reached >= CONTROL_REACHES * n:
+            return (f"control fails ({control[0]}/{control[1]} reached) but this reward learns: {reached}/{n} "
+                    f"reached, {trapped}/{n} trapped")
         return f"control fails ({control[0]}/{control[1]} reached): the setting does not learn, whatever the reward"
     tail = "" if control is not None else " (no positive control in this experiment)"
     if trapped:
@@ -223,14 +240,21 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             n = len(rs)
             reached = sum(r["outcome"] == "reached" for r in rs)
             trapped = sum(r["outcome"] == "trapped" for r in rs)
-            control = None
+            control, ctrl_s = None, "—"
             if ctrl is not None:
                 cr = ok(ctrl.label, w)
                 control = (sum(r["outcome"] == "reached" for r in cr), len(cr)) if cr else None
+                if control is not None:
+                    ctrl_s = "this row" if ctrl is e else f"{control[0]}/{control[1]}"
+            ref = no_rs_sibling(e, settings, agents)
+            if ref is not None and ref is not e and (control is None or control[0] < CONTROL_REACHES * control[1]):
+                rr = ok(ref.label, w)
+                got = sum(r["outcome"] == "reached" for r in rr)
+                if rr and got >= CONTROL_REACHES * len(rr):
+                    control, ctrl_s = (got, len(rr)), f"{got}/{len(rr)} (no-RS row)"
             cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start, reach=not s.continuous)
             counts = store.success_counts(r["run_key"] for r in rs)
             found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
-            ctrl_s = "—" if control is None else ("this row" if ctrl is e else f"{control[0]}/{control[1]}")
             opt = cols.optimum
             opt_s = f"{cols.outcome.value} ({opt.moves} moves{', grid MDP' if s.continuous else ''})"
             p = None if cols.reach is None else cols.reach.probability
@@ -247,8 +271,12 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
     L.append(f"Readings, in this order: *trap made by the reward* when the exact optimum does not reach; "
              f"*exploration* when no agent ever ended a training episode at the goal (without stored curves: when "
              f"the ε = 1 walk would find it fewer than 0.05 times over the row's episodes); *control fails* when "
-             f"fewer than {100 * CONTROL_REACHES:.0f} % of the control's agents reached; otherwise *learning* "
-             f"(trapped agents although the optimum reaches and the goal was found) or *learns*.")
+             f"fewer than {100 * CONTROL_REACHES:.0f} % of the control's agents reached (*but this reward learns* when "
+             f"the row itself reaches that often); otherwise *learning* (trapped agents although the optimum "
+             f"reaches and the goal was found) or *learns*. Where the traditional control fails but the same "
+             f"learner's cumulative row without RS reaches ({100 * CONTROL_REACHES:.0f} % or more), that row is the "
+             f"RS rows' control (marked *no-RS row*): a learner shown to learn at these settings, so their trap "
+             f"rates compare RS against none rather than measure a setting that does not learn.")
     L.append("")
     if any(settings[e.label].continuous for e in rows):
         L.append("For the continuous-world agents (DDPG, FRSVG) the exact optimum is the grid MDP's (8-connected "

@@ -9,8 +9,8 @@ import pytest
 import eval_plugin
 import numpy as np
 
-from evaluation.diagnosis import (control_of, exact_columns, final_weights_reached, reading_line, row_settings,
-                                  training_rule_episodes)
+from evaluation.diagnosis import (control_of, exact_columns, final_weights_reached, no_rs_sibling, reading_line,
+                                  row_settings, training_rule_episodes)
 from evaluation.experiment import parse_experiment, validate
 from evaluation.report import write_report
 from evaluation.runner import run_experiment
@@ -40,6 +40,8 @@ def test_reading_rules_in_order():
     assert reading_line(R, None, 10, 1e-13, 300, None, 0, 10).startswith("exploration")
     assert reading_line(R, None, 10, 0.02, 300, None, 0, 10).startswith("learning")
     assert reading_line(R, 10, 10, 0.02, 300, (2, 10), 0, 10).startswith("control fails")
+    assert reading_line(R, 10, 10, 0.02, 300, (0, 10), 6, 4) == \
+        "control fails (0/10 reached) but this reward learns: 6/10 reached, 4/10 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 3, 7) == \
         "learning: the optimum reaches and the goal is found, yet 7/10 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 10, 0) == "learns: 10/10 reached"
@@ -148,3 +150,62 @@ def test_training_rule_episodes_from_the_stored_success_curve():
                      "b": {"success": np.r_[np.ones(25), np.zeros(5)]}})   # falls off at the end: never
     assert training_rule_episodes(store, [{"run_key": "a"}, {"run_key": "b"}, {"run_key": "x"}], 20, 0.8) == \
         [21, None, None]
+
+
+RS_EXP = """
+name = "diag-rs"
+description = "the no-RS row as the RS rows' control"
+worlds = ["evaltest-open"]
+[[agent]]
+algo = "qlearning"
+label = "q traditional"
+agents = 2
+config = { reward = "traditional", episodes = 5, crash = "refuse", step_cap = "HW" }
+[[agent]]
+algo = "qlearning"
+label = "q potential"
+agents = 2
+config = { reward = "cumulative", reading = "potential", goal_phi = "map", episodes = 5, crash = "refuse", step_cap = "HW" }
+[[agent]]
+algo = "qlearning"
+label = "q potential, hard RS"
+agents = 2
+config = { reward = "cumulative", reading = "potential", goal_phi = "map", rs = "hard", episodes = 5, crash = "refuse", step_cap = "HW" }
+[[agent]]
+algo = "qlearning"
+label = "q potential, 6 episodes"
+agents = 2
+config = { reward = "cumulative", reading = "potential", goal_phi = "map", rs = "hard", episodes = 6, crash = "refuse", step_cap = "HW" }
+"""
+
+
+def test_where_the_traditional_control_fails_the_no_rs_row_is_the_rs_rows_control(tmp_path: Path):
+    exp = validate(parse_experiment(RS_EXP, "diag-rs.toml"))
+    entries = [e for e in exp.entries if e.kind == "agent"]
+    settings = {e.label: row_settings(e) for e in entries}
+    trad, pot, hard, other = entries
+    assert no_rs_sibling(hard, settings, entries) is pot and no_rs_sibling(pot, settings, entries) is pot
+    assert no_rs_sibling(trad, settings, entries) is None and no_rs_sibling(other, settings, entries) is None
+    store = Store(tmp_path / "d.db")
+    run_experiment(exp, store, jobs=1, show_progress=False)
+
+    def table(outcomes: dict[str, str]) -> dict[str, list[str]]:
+        with store.conn:
+            for label, outcome in outcomes.items():
+                store.conn.execute("UPDATE runs SET outcome = ? WHERE label = ?", (outcome, label))
+        text = write_report(store, "diag-rs", tmp_path / "d.md").read_text()
+        return {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+                for line in text.split("## What the trapped agents are evidence of")[1].splitlines()
+                if line.startswith("| q ")}
+
+    rows = table({"q traditional": "trapped", "q potential": "reached", "q potential, hard RS": "trapped",
+                  "q potential, 6 episodes": "trapped"})
+    assert rows["q potential, hard RS"][6] == "2/2 (no-RS row)"
+    assert rows["q potential, hard RS"][10].startswith("learning: the optimum reaches")
+    assert rows["q potential"][6] == "0/2" and "but this reward learns: 2/2 reached" in rows["q potential"][10]
+    assert rows["q potential, 6 episodes"][6] == "—"    # other settings: neither control applies
+    assert rows["q potential, 6 episodes"][10].endswith("(no positive control in this experiment)")
+    rows = table({"q traditional": "reached"})           # a control that reaches stays the control
+    assert rows["q potential, hard RS"][6] == "2/2" and rows["q potential, hard RS"][10].startswith("learning")
+    rows = table({"q traditional": "trapped", "q potential": "trapped"})   # neither learns
+    assert rows["q potential, hard RS"][6] == "0/2" and rows["q potential, hard RS"][10].startswith("control fails")
