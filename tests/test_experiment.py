@@ -156,16 +156,29 @@ def test_presets_parse_and_load_by_name(tmp_path) -> None:
     assert load_experiment(str(f)).name == "basic"
 
 
+CONFIGS = Path(__file__).resolve().parent.parent / "reports" / "configs"
+
+
+def _agent_run_keys(name: str, world: str | None = None) -> list[str]:
+    """The run keys of the learned runs reports/configs/NAME plans (on ``world`` only, if given)."""
+    exp = validate(load_experiment(str(CONFIGS / name)))
+    return [k for c in exp.cells() if c.entry.kind == "agent" and world in (None, c.world) for k in map(c.run_key, c.seeds)]
+
+
 def test_the_split_competent_table6_configs_plan_exactly_the_whole_files_runs() -> None:
     """reports/configs/table6-competent-*.toml split table6-competent.toml over four stores; together
     they must plan the same runs (by run key), each exactly once, or the merged report has holes."""
-    root = Path(__file__).resolve().parent.parent / "reports" / "configs"
-
-    def keys(name: str) -> list[str]:
-        exp = validate(load_experiment(str(root / name)))
-        return [k for c in exp.cells() if c.entry.kind == "agent" for k in map(c.run_key, c.seeds)]
-
+    keys = _agent_run_keys
     parts = [keys(f"table6-competent-{p}.toml") for p in ("trap-worlds", "dqn-env2-4", "ddqn-trap-worlds", "ddqn-env2-4")]
     whole = keys("table6-competent.toml")
     assert len(whole) == 7000 and sum(map(len, parts)) == len(whole)
     assert set().union(*map(set, parts)) == set(whole)
+
+
+@pytest.mark.parametrize("name", ["competent", "ddpg", "frsvg"])
+def test_training_efficiency_shares_its_env1_runs_with_table6(name: str) -> None:
+    """training-efficiency-NAME.toml's env1 cells are table6-NAME's runs (same keys), so running it
+    into table6's store trains only the open world; a drift in either file would train them twice."""
+    te = _agent_run_keys(f"training-efficiency-{name}.toml", "env1")
+    t6 = set(_agent_run_keys(f"table6-{name}.toml", "env1"))
+    assert len(te) == 200 * (2 if name == "competent" else 1) and set(te) <= t6
