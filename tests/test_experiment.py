@@ -182,3 +182,19 @@ def test_training_efficiency_shares_its_env1_runs_with_table6(name: str) -> None
     te = _agent_run_keys(f"training-efficiency-{name}.toml", "env1")
     t6 = set(_agent_run_keys(f"table6-{name}.toml", "env1"))
     assert len(te) == 200 * (2 if name == "competent" else 1) and set(te) <= t6
+
+
+def test_classical_vs_learned_continuous_plans_only_runs_other_experiments_store() -> None:
+    """Its planner runs are the classical-vs-learned preset's, its agents table6-ddpg's and
+    table6-frsvg's (by run key): the report of the three stores has no hole a rerun would fill."""
+    exp = validate(load_experiment(str(CONFIGS / "classical-vs-learned-continuous.toml")))
+    cvl = validate(load_experiment("classical-vs-learned"))
+
+    def all_keys(e) -> set[str]:
+        return {k for c in e.cells() if c.entry.kind == "planner" for k in map(c.run_key, c.seeds)}
+
+    planners = all_keys(exp)
+    assert len(planners) == 5 * (1 + 20 * 4 + 3) and planners <= all_keys(cvl)
+    agents = set(_agent_run_keys("classical-vs-learned-continuous.toml"))
+    assert len(agents) == 4 * 5 * 100
+    assert agents <= set(_agent_run_keys("table6-ddpg.toml")) | set(_agent_run_keys("table6-frsvg.toml"))
