@@ -187,14 +187,13 @@ class Experiment:
     def only_worlds(self, worlds: list[str]) -> Experiment:
         """The same experiment (same name, source and stored definition) with only the cells of ``worlds``.
 
-        For running a long experiment world by world (``trapbench run --worlds``); the runs it stores
+        For running a long experiment world by world (``trapbench run --world W``); the runs it stores
         are the full experiment's, so a later run of the whole file skips them."""
         known = self.all_worlds()
         unknown = [w for w in worlds if w not in known]
         if unknown or not worlds:
-            raise ParameterError(f"experiment {self.name!r}: --worlds {','.join(worlds) or '(empty)'}: "
-                                 f"{', '.join(map(repr, unknown)) or 'no world'} is not among its worlds "
-                                 f"({', '.join(known)})")
+            raise ParameterError(f"experiment {self.name!r}: --world {', '.join(map(repr, unknown)) or '(none given)'} "
+                                 f"is not among its worlds ({', '.join(known)})")
         entries = [replace(e, worlds=tuple(w for w in e.worlds if w in worlds)) for e in self.entries]
         return replace(self, entries=[e for e in entries if e.worlds])
 

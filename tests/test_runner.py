@@ -218,5 +218,5 @@ def test_a_run_world_by_world_stores_the_runs_of_the_whole_experiment(tmp_path: 
     assert {c.world for c, _ in work} == {"evaltest-open", "evaltest-wall"}   # boom's error rows rerun
     assert sum(len(s) for c, s in work if c.world == "evaltest-open") == exp.n_runs() // 2
     assert skipped == exp.n_runs() // 2 - 1
-    with pytest.raises(ParameterError, match="'nowhere' is not among its worlds"):
+    with pytest.raises(ParameterError, match="--world 'nowhere' is not among its worlds"):
         exp.only_worlds(["evaltest-open", "nowhere"])

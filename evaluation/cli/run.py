@@ -1,4 +1,4 @@
-"""``trapbench run PRESET_OR_FILE [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--db results.db] [--worlds W,...]``.
+"""``trapbench run PRESET_OR_FILE [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--db results.db] [--world W ...]``.
 
 Runs an experiment, then writes its report. Ctrl-C or SIGTERM stops the workers, keeps the
 finished cells in the store, prints "interrupted" and exits 130 (in :mod:`evaluation.cli.main`)."""
@@ -29,9 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     p.add_argument("--replace", action="store_true",
                    help="run even when the store holds a different experiment of the same name (replaces its definition)")
-    p.add_argument("--worlds", default=None, metavar="W[,W...]",
-                   help="run only the cells of these worlds of the experiment (the stored definition stays the "
-                        "whole experiment; a later run of all of it skips what is stored)")
+    p.add_argument("--world", action="append", default=None, metavar="WORLD", dest="worlds",
+                   help="run only the cells of this world of the experiment; give it again for more (the stored "
+                        "definition stays the whole experiment; a later run of all of it skips what is stored)")
     p.set_defaults(handler=_run)
 
 
@@ -47,7 +47,7 @@ def _run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
     exp = validate(load_experiment(args.experiment))
     if args.worlds is not None:
-        exp = exp.only_worlds([w.strip() for w in args.worlds.split(",") if w.strip()])
+        exp = exp.only_worlds(args.worlds)
     report_path = None if args.no_report or args.check else check_output_file(
         args.report or default_report_path(exp.name), "--report")
     for note in exp.skipped:
