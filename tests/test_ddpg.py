@@ -224,6 +224,16 @@ def test_bad_config_is_parameter_error(kw):
         DDPGConfig(**kw)
 
 
+def test_the_recurrent_cpu_preset_trains_whole_episodes():
+    """Measured (docs/ddpg.md, "Episode or window BPTT"): RDPG's whole-episode BPTT learned the open
+    world better than R2D2 windows at the same exploration, so cpu-recurrent takes it; FRSVG keeps windows
+    (its "fast" reading)."""
+    from learned.frsvg.config import preset as frsvg_preset
+
+    assert preset("cpu-recurrent").bptt == "episode" and preset("cpu-recurrent").lstm == 64
+    assert frsvg_preset("cpu-recurrent").bptt == "window" and preset("cpu-v1").bptt == "window"
+
+
 def test_bad_preset_and_gamma_mismatch():
     with pytest.raises(ParameterError):
         preset("gpu")

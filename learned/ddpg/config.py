@@ -182,14 +182,14 @@ _EXPLORING: dict[str, Any] = {
 }
 #: The named presets: config keys -> values over the defaults (docs/ddpg.md, "Presets").
 #: ``cpu`` is what experiments run: feed-forward 2 × 64, 100 transitions every step. ``cpu-recurrent``
-#: the same exploration in the recurrent mode (LSTM 64, windows of 8 after 4, 16 sequences every 4
-#: steps). ``cpu-v1`` is the first cpu preset (Table 5's σ 1.0 → 0.05 from the fixed start, 300
+#: the same exploration in the recurrent mode (LSTM 64, 16 whole episodes every 4 steps: RDPG's BPTT,
+#: which learned the open world better than windows of 8 after 4 at 3.5× the cost per step; docs/ddpg.md). ``cpu-v1`` is the first cpu preset (Table 5's σ 1.0 → 0.05 from the fixed start, 300
 #: episodes), kept so docs/ddpg.md's measurements of it can be repeated.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "cpu": {**_EXPLORING, "actor_hidden": (64, 64), "lstm": 0, "critic_pre": (64,), "critic_hidden": (64, 64),
             "batch_size": 100, "capacity": 100_000, "update_every": 1, "group_size": 50},
-    "cpu-recurrent": {**_RECURRENT_CPU, **_EXPLORING, "batch_size": 16, "update_every": 4},
+    "cpu-recurrent": {**_RECURRENT_CPU, **_EXPLORING, "bptt": "episode", "batch_size": 16, "update_every": 4},
     "cpu-v1": {**_RECURRENT_CPU, "batch_size": 8, "update_every": 4, "lr_actor": 1e-4, "lr_critic": 1e-3,
                "tau": 0.005, "target_every": 1, "episodes": 300, "learning_starts": 500},
 }

@@ -84,7 +84,7 @@ class FRSVGConfig(ActorCriticConfig):
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {**DDPG_PRESETS["paper"], "bptt": "window", "window": 20, "burn_in": 10, "update_every": 1},
     "cpu": {**DDPG_PRESETS["cpu"], "explore_noise": "after"},
-    "cpu-recurrent": {**DDPG_PRESETS["cpu-recurrent"], "explore_noise": "after"},
+    "cpu-recurrent": {**DDPG_PRESETS["cpu-recurrent"], "bptt": "window", "explore_noise": "after"},   # "fast": windows
     "cpu-v1": {**DDPG_PRESETS["cpu-v1"], "explore_noise": "after", "entropy_coef": 0.01},
 }
 
