@@ -179,7 +179,7 @@ def no_rs_sibling(entry: Any, settings: dict[str, RowSettings | None], entries: 
 
 
 def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, episodes: int,
-                 control: tuple[int, int] | None, reached: int, trapped: int) -> str:
+                 control: tuple[int, int] | None, reached: int, trapped: int, control_pending: bool = False) -> str:
     """The one-line reading of a learned row (:func:`evidence_section` gives the rules); ``p`` is
     None for a continuous agent, whose exploration the grid's ε = 1 walk does not describe."""
     if optimum is not Outcome.REACHED:
@@ -195,7 +195,8 @@ def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, e
             return (f"control fails ({control[0]}/{control[1]} reached) but this reward learns: {reached}/{n} "
                     f"reached, {trapped}/{n} trapped")
         return f"control fails ({control[0]}/{control[1]} reached): the setting does not learn, whatever the reward"
-    tail = "" if control is not None else " (no positive control in this experiment)"
+    tail = "" if control is not None else (" (its positive control is not run yet)" if control_pending
+                                           else " (no positive control in this experiment)")
     if trapped:
         return f"learning: the optimum reaches and the goal is found, yet {trapped}/{n} trapped{tail}"
     return f"learns: {reached}/{n} reached{tail}"
@@ -246,6 +247,8 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
                 control = (sum(r["outcome"] == "reached" for r in cr), len(cr)) if cr else None
                 if control is not None:
                     ctrl_s = "this row" if ctrl is e else f"{control[0]}/{control[1]}"
+                else:
+                    ctrl_s = "not run yet"
             ref = no_rs_sibling(e, settings, agents)
             if ref is not None and ref is not e and (control is None or control[0] < CONTROL_REACHES * control[1]):
                 rr = ok(ref.label, w)
@@ -262,7 +265,8 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             found_s = "—" if found is None else f"{found}/{n}"
             fin = final_weights_reached(store, rs)
             fin_s = "—" if fin is None else f"{fin[0]}/{fin[1]}"
-            line = reading_line(cols.outcome, found, n, p, s.episodes, control, reached, trapped)
+            line = reading_line(cols.outcome, found, n, p, s.episodes, control, reached, trapped,
+                                control_pending=ctrl is not None)
             if s.keep == "best" and fin is not None and fin[0] < fin[1]:
                 line += f"; by the final weights {fin[1] - fin[0]}/{fin[1]} do not reach"
             L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {s.keep} | {fin_s} | {ctrl_s} | {opt_s} | "

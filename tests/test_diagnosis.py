@@ -46,6 +46,8 @@ def test_reading_rules_in_order():
         "learning: the optimum reaches and the goal is found, yet 7/10 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 10, 0) == "learns: 10/10 reached"
     assert reading_line(R, 10, 10, 0.02, 300, None, 10, 0).endswith("(no positive control in this experiment)")
+    assert reading_line(R, 10, 10, 0.02, 300, None, 10, 0, control_pending=True).endswith(
+        "(its positive control is not run yet)")
     # a continuous agent has no exploration probability: only its training curves say it never found the goal
     assert reading_line(R, 0, 10, None, 300, (9, 10), 0, 10) == "exploration: the goal was never found in training"
     assert reading_line(R, None, 10, None, 300, (9, 10), 0, 10).startswith("learning")
