@@ -63,13 +63,22 @@ def harness_outcome(spec: str, opt: Optimum) -> Outcome:
 
 
 @functools.lru_cache(maxsize=256)
+def _optimum(spec: str, reward: RewardConfig, crash: str, step_cap: Any) -> tuple[Outcome, Optimum]:
+    opt = solve(world_context(spec).world, reward, crash=crash, step_cap=step_cap)
+    return harness_outcome(spec, opt), opt
+
+
+@functools.lru_cache(maxsize=256)
+def _reach(spec: str, crash: str, step_cap: Any, start: str) -> Reach:
+    return reach_probability(world_context(spec).world, crash=crash, step_cap=step_cap, start=start)
+
+
 def exact_columns(spec: str, reward: RewardConfig, crash: str = "end", step_cap: Any = None,
                   start: str = "fixed", *, reach: bool = True) -> ExactColumns:
-    """The exact optimum of ``spec`` under these settings and (``reach``) the random walk's reach probability."""
-    world = world_context(spec).world
-    opt = solve(world, reward, crash=crash, step_cap=step_cap)
-    return ExactColumns(spec, harness_outcome(spec, opt), opt,
-                        reach_probability(world, crash=crash, step_cap=step_cap, start=start) if reach else None)
+    """The exact optimum of ``spec`` under these settings and (``reach``) the random walk's reach
+    probability; each is cached on its own, so a caller without ``reach`` shares the others' optimum."""
+    outcome, opt = _optimum(spec, reward, crash, step_cap)
+    return ExactColumns(spec, outcome, opt, _reach(spec, crash, step_cap, start) if reach else None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -231,6 +240,10 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
     def ok(label: str, w: str) -> list[dict[str, Any]]:
         return [r for r in by.get((label, w), []) if r["status"] == "ok"]
 
+    def reached_of(label: str, w: str) -> tuple[int, int] | None:
+        runs = ok(label, w)
+        return (sum(r["outcome"] == "reached" for r in runs), len(runs)) if runs else None
+
     for e in rows:
         s = settings[e.label]
         ctrl = control_of(e, settings, agents)
@@ -243,18 +256,16 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             trapped = sum(r["outcome"] == "trapped" for r in rs)
             control, ctrl_s = None, "—"
             if ctrl is not None:
-                cr = ok(ctrl.label, w)
-                control = (sum(r["outcome"] == "reached" for r in cr), len(cr)) if cr else None
+                control = reached_of(ctrl.label, w)
                 if control is not None:
                     ctrl_s = "this row" if ctrl is e else f"{control[0]}/{control[1]}"
                 else:
                     ctrl_s = "not run yet"
             ref = no_rs_sibling(e, settings, agents)
             if ref is not None and ref is not e and (control is None or control[0] < CONTROL_REACHES * control[1]):
-                rr = ok(ref.label, w)
-                got = sum(r["outcome"] == "reached" for r in rr)
-                if rr and got >= CONTROL_REACHES * len(rr):
-                    control, ctrl_s = (got, len(rr)), f"{got}/{len(rr)} (no-RS row)"
+                got = reached_of(ref.label, w)
+                if got is not None and got[0] >= CONTROL_REACHES * got[1]:
+                    control, ctrl_s = got, f"{got[0]}/{got[1]} (no-RS row)"
             cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start, reach=not s.continuous)
             counts = store.success_counts(r["run_key"] for r in rs)
             found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
