@@ -268,12 +268,13 @@ class GridDynamics:
         d = MOVE_ARRAY[actions]
         nr, nc = r + d[..., 0], c + d[..., 1]
         inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
-        nrc, ncc = np.clip(nr, 0, h - 1), np.clip(nc, 0, w - 1)
+        # np.minimum/np.maximum: np.clip's scalar-bound overhead is several times theirs (per step)
+        nrc, ncc = np.minimum(np.maximum(nr, 0), h - 1), np.minimum(np.maximum(nc, 0), w - 1)
         occ = self.occ
         blocked = occ[nrc, ncc]
         diag = (d[..., 0] != 0) & (d[..., 1] != 0)
         # When the destination is inside the map both orthogonal cells are too.
-        corner = diag & (occ[nrc, np.clip(c, 0, w - 1)] | occ[np.clip(r, 0, h - 1), ncc])
+        corner = diag & (occ[nrc, c] | occ[r, ncc])
         crashed = ~inside | blocked | corner
         nxt = np.where(crashed, flat, nrc * w + ncc)
         return nxt, crashed, nxt == self.goal_flat

@@ -248,8 +248,8 @@ class GridReward:
         (potential reading only, see the module docstring).
         """
         n = self.shape[0] * self.shape[1]
-        prev = np.clip(np.asarray(prev_flat, dtype=np.int64), 0, n - 1)
-        nxt = np.clip(np.asarray(next_flat, dtype=np.int64), 0, n - 1)
+        prev = np.minimum(np.maximum(np.asarray(prev_flat, dtype=np.int64), 0), n - 1)
+        nxt = np.minimum(np.maximum(np.asarray(next_flat, dtype=np.int64), 0), n - 1)
         crashed = np.asarray(crashed, dtype=bool)
         reached = np.asarray(reached, dtype=bool)
         cfg = self.cfg
