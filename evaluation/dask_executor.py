@@ -32,6 +32,7 @@ from worldgen.errors import ParameterError
 
 from . import harness
 from .experiment import Cell
+from .learned_types import Checkpointing
 from .executors import WORKER_DIED, Done, Running, Work, error_records, init_worker, sigint_ignored
 
 INSTALL_HINT = "--executor dask needs the optional 'distributed' package: pip install -e '.[cluster]' (or pip install distributed)"
@@ -50,10 +51,11 @@ def _distributed() -> Any:
 class DaskExecutor:
     """Cells as Dask tasks, on a LocalCluster of ``jobs`` workers or on the scheduler at ``scheduler``."""
 
-    def __init__(self, jobs: int, scheduler: str | None = None) -> None:
+    def __init__(self, jobs: int, scheduler: str | None = None, checkpointing: Checkpointing | None = None) -> None:
         self.distributed = _distributed()
         self.jobs = jobs
         self.scheduler = scheduler
+        self.checkpointing = checkpointing
 
     def run(self, work: Work, plugins: tuple[str, ...], done: Done, running: Running) -> None:
         if not work:
@@ -70,7 +72,7 @@ class DaskExecutor:
         def submit(i: int) -> None:
             cell, seeds = work[i]
             key = f"{cell.title} #{i}-{token}-{fetches[i]}"
-            pending[client.submit(_run_cell_task, cell, seeds, plugins, key=key)] = i
+            pending[client.submit(_run_cell_task, cell, seeds, plugins, self.checkpointing, key=key)] = i
 
         waiting = deque(range(len(work)))
 
@@ -168,7 +170,8 @@ def _worker_environment() -> dict[str, Any]:
     return environment()
 
 
-def _run_cell_task(cell: Cell, seeds: tuple[int, ...], plugins: tuple[str, ...]) -> tuple[list[harness.RunRecord], dict[str, Any]]:
+def _run_cell_task(cell: Cell, seeds: tuple[int, ...], plugins: tuple[str, ...],
+                   checkpointing: Checkpointing | None = None) -> tuple[list[harness.RunRecord], dict[str, Any]]:
     """The task a worker runs: one cell's records, and the worker's environment to store with them."""
     _setup(plugins)
-    return harness.run_cell(cell, seeds), _worker_environment()
+    return harness.run_cell(cell, seeds, checkpointing), _worker_environment()

@@ -26,6 +26,7 @@ from worldgen.errors import ParameterError
 
 from . import harness
 from .experiment import Cell, import_plugins
+from .learned_types import Checkpointing
 
 #: The cells with work to do: (cell, the seeds of it still to run).
 Work = list[tuple[Cell, tuple[int, ...]]]
@@ -45,8 +46,12 @@ class Executor(Protocol):
     def run(self, work: Work, plugins: tuple[str, ...], done: Done, running: Running) -> None: ...
 
 
-def make_executor(name: str, jobs: int, scheduler: str | None = None) -> Executor:
-    """The executor ``name`` (``local`` or ``dask``) with ``jobs`` workers, or a Dask scheduler's address."""
+def make_executor(name: str, jobs: int, scheduler: str | None = None,
+                  checkpointing: Checkpointing | None = None) -> Executor:
+    """The executor ``name`` (``local`` or ``dask``) with ``jobs`` workers, or a Dask scheduler's address.
+
+    ``checkpointing``: where learned batches save their trainers (:mod:`learned.checkpoint`); not
+    used with a remote Dask scheduler, whose workers do not share this machine's disk."""
     if name not in EXECUTORS:
         raise ParameterError(f"unknown executor {name!r}: choose {' or '.join(EXECUTORS)}")
     if jobs < 1:
@@ -54,10 +59,10 @@ def make_executor(name: str, jobs: int, scheduler: str | None = None) -> Executo
     if name == "dask":
         from .dask_executor import DaskExecutor
 
-        return DaskExecutor(jobs, scheduler)
+        return DaskExecutor(jobs, scheduler, checkpointing if scheduler is None else None)
     if scheduler is not None:
         raise ParameterError("--scheduler needs --executor dask")
-    return InProcess() if jobs == 1 else LocalPool(jobs)
+    return InProcess(checkpointing) if jobs == 1 else LocalPool(jobs, checkpointing)
 
 
 def error_records(cell: Cell, seeds: tuple[int, ...], exc: BaseException) -> list[harness.RunRecord]:
@@ -100,11 +105,14 @@ def init_worker(plugins: tuple[str, ...]) -> None:
 class InProcess:
     """Every cell in this process, in order (one torch/BLAS thread, as in a worker)."""
 
+    def __init__(self, checkpointing: Checkpointing | None = None) -> None:
+        self.checkpointing = checkpointing
+
     def run(self, work: Work, plugins: tuple[str, ...], done: Done, running: Running) -> None:
         harness.limit_threads()
         for i, (cell, seeds) in enumerate(work):
             running(1)
-            done(i, harness.run_cell(cell, seeds), None)
+            done(i, harness.run_cell(cell, seeds, self.checkpointing), None)
 
 
 class LocalPool:
@@ -114,14 +122,15 @@ class LocalPool:
     pending in it are rerun one at a time in fresh one-worker pools, so only the cell that kills
     its worker is recorded as an error (after two tries)."""
 
-    def __init__(self, jobs: int) -> None:
+    def __init__(self, jobs: int, checkpointing: Checkpointing | None = None) -> None:
         self.jobs = jobs
+        self.checkpointing = checkpointing
         # no fork of a process that may hold torch/OMPL threads
         self.ctx = multiprocessing.get_context("spawn")
 
     def run(self, work: Work, plugins: tuple[str, ...], done: Done, running: Running) -> None:
         if len(work) <= 1:
-            InProcess().run(work, plugins, done, running)
+            InProcess(self.checkpointing).run(work, plugins, done, running)
             return
         pool = ProcessPoolExecutor(max_workers=min(self.jobs, len(work)), mp_context=self.ctx,
                                    initializer=init_worker, initargs=(plugins,))
@@ -129,7 +138,8 @@ class LocalPool:
         try:
             with sigint_ignored():  # the pool starts its workers in submit
                 futures: dict[Future[list[harness.RunRecord]], int] = {
-                    pool.submit(harness.run_cell, cell, seeds): i for i, (cell, seeds) in enumerate(work)}
+                    pool.submit(harness.run_cell, cell, seeds, self.checkpointing): i
+                    for i, (cell, seeds) in enumerate(work)}
             pending = set(futures)
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -157,7 +167,7 @@ class LocalPool:
         pool = ProcessPoolExecutor(max_workers=1, mp_context=self.ctx, initializer=init_worker, initargs=(plugins,))
         try:
             with sigint_ignored():
-                future = pool.submit(harness.run_cell, cell, seeds)
+                future = pool.submit(harness.run_cell, cell, seeds, self.checkpointing)
             return future.result()
         except BrokenProcessPool:
             return error_records(cell, seeds, RuntimeError(WORKER_DIED))

@@ -31,10 +31,13 @@ trap diagnosis (:mod:`evaluation.scoring`), the learned-backend types
 """
 from __future__ import annotations
 
+import hashlib
+import inspect
 import os
 import sys
 import time
 import traceback
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,7 +46,7 @@ from worldgen.errors import TrapbenchError
 from worldgen.planning import Budget
 
 from .experiment import Cell
-from .learned_types import AgentRun, LearnedBackend
+from .learned_types import AgentRun, Checkpointing, CheckpointSpec, LearnedBackend
 from .registries import (NotAvailableError, PlannerFactory, _backend, _load_builtin_backends, _param_str, _registry,
                          available_algos, available_planners, check_entry, make_planner, register_backend,
                          register_planner)
@@ -81,11 +84,14 @@ def _error(rec: RunRecord, exc: BaseException) -> RunRecord:
 # running cells
 
 
-def run_cell(cell: Cell, seeds: tuple[int, ...] | None = None) -> list[RunRecord]:
-    """Run ``seeds`` (default all) of a cell and score each; an exception becomes an error record, never a raise."""
+def run_cell(cell: Cell, seeds: tuple[int, ...] | None = None,
+             checkpointing: Checkpointing | None = None) -> list[RunRecord]:
+    """Run ``seeds`` (default all) of a cell and score each; an exception becomes an error record, never a raise.
+
+    ``checkpointing``: where a learned batch saves its trainer while it trains and resumes from."""
     seeds = cell.seeds if seeds is None else seeds
     if cell.entry.kind == "agent":
-        return _run_learned(cell, seeds)
+        return _run_learned(cell, seeds, checkpointing)
     out: list[RunRecord] = []
     try:
         ctx = world_context(cell.world)
@@ -129,18 +135,36 @@ def _warm_up(planner: Any, ctx: WorldContext, cell: Cell) -> None:
         pass
 
 
-def _run_learned(cell: Cell, seeds: tuple[int, ...]) -> list[RunRecord]:
+def batch_checkpoint(cell: Cell, seeds: tuple[int, ...], checkpointing: Checkpointing) -> CheckpointSpec:
+    """The checkpoint of one batch: keyed by a digest of its run keys (config, trainer revision,
+    world and seeds), so a changed batch never resumes another's trainer."""
+    key = hashlib.sha256("\n".join(cell.run_key(s) for s in seeds).encode()).hexdigest()
+    return CheckpointSpec(str(checkpointing.path(key)), key, checkpointing.every_s)
+
+
+def _run_learned(cell: Cell, seeds: tuple[int, ...], checkpointing: Checkpointing | None = None) -> list[RunRecord]:
     recs = [_record(cell, s) for s in seeds]
+    spec = None if checkpointing is None else batch_checkpoint(cell, seeds, checkpointing)
     try:
         ctx = world_context(cell.world)
         backend = _backend(cell.entry.name)
         t0 = time.time()
-        agents = backend.train(ctx.world, dict(cell.entry.params), tuple(int(s) for s in seeds), cell.entry.budget)
+        if spec is not None and "checkpoint" not in inspect.signature(backend.train).parameters:
+            spec = None  # a plugin backend written before checkpoints: trains without one
+        extra = {} if spec is None else {"checkpoint": spec}
+        agents = backend.train(ctx.world, dict(cell.entry.params), tuple(int(s) for s in seeds), cell.entry.budget,
+                               **extra)
         if [a.seed for a in agents] != [int(s) for s in seeds]:
             raise TrapbenchError(f"learned backend {cell.entry.name!r} returned agents for seeds "
                                  f"{[a.seed for a in agents]}, expected {list(seeds)}")
     except Exception as exc:  # noqa: BLE001
         return [_error(r, exc) for r in recs]
+    if spec is not None:  # trained: the runs are in memory, the driver stores them next
+        Path(spec.path).unlink(missing_ok=True)
+        try:
+            Path(spec.path).parent.rmdir()  # the last unit's: no empty folder left beside the store
+        except OSError:
+            pass
     t1 = time.time()
     for rec, a in zip(recs, agents):
         try:

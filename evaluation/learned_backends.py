@@ -32,7 +32,16 @@ from worldgen.errors import ParameterError
 from worldgen.planning import Budget, Outcome, PlanResult, cells_to_trajectory, trajectory_length
 from worldgen.world import World
 
-from .learned_types import AgentRun, LearnedBackend
+from .learned_types import AgentRun, CheckpointSpec, LearnedBackend
+
+
+def _checkpoint(spec: CheckpointSpec | None) -> Any:
+    """The trainer-side :class:`learned.checkpoint.Checkpoint` of the harness's spec (None: none)."""
+    if spec is None:
+        return None
+    from learned.checkpoint import Checkpoint
+
+    return Checkpoint(spec.path, spec.key, spec.every_s)
 
 
 class GridAgentBackend:
@@ -71,8 +80,9 @@ class GridAgentBackend:
         """The agent config of the (converted) agent keys and the backend's own keys ``own``."""
         return self._agent_cls(algo=self.algo, **kw)
 
-    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
-        """Train the batch: a :class:`learned.dqn.TrainResult`."""
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int], checkpoint: Any = None) -> Any:
+        """Train the batch: a :class:`learned.dqn.TrainResult` (``checkpoint``: a
+        :class:`learned.checkpoint.Checkpoint` to resume from and save to, or None)."""
         raise NotImplementedError
 
     def _evaluate(self, res: Any, dynamics: Any) -> Any:
@@ -125,11 +135,12 @@ class GridAgentBackend:
         return {self.revision_key: self.revision(), self.config_key: without_added(asdict(agent)),
                 "reward": without_added(asdict(rew))}
 
-    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
+    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget,
+              checkpoint: CheckpointSpec | None = None) -> list[AgentRun]:
         from learned.gridenv import grid_dynamics
 
         agent, rew = self.split(config)
-        res = self._fit(world, agent, rew, list(seeds))
+        res = self._fit(world, agent, rew, list(seeds), _checkpoint(checkpoint))
         m = len(seeds)
         dynamics = grid_dynamics(world, reward_config=rew)  # world analysis (entry RS reading), not timed
         t0 = time.perf_counter()
@@ -180,10 +191,10 @@ class DQNBackend(GridAgentBackend):
             kw["hidden"] = tuple(int(x) for x in str(kw["hidden"]).split("x"))
         return kw
 
-    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int], checkpoint: Any = None) -> Any:
         from learned.dqn import train_agents
 
-        return train_agents(world, agent, seeds, reward_config=rew)
+        return train_agents(world, agent, seeds, reward_config=rew, checkpoint=checkpoint)
 
     def _evaluate(self, res: Any, dynamics: Any) -> Any:
         from learned.dqn import evaluate_greedy
@@ -207,9 +218,10 @@ class QLearningBackend(GridAgentBackend):
 
         return TABULAR_REVISION
 
-    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int], checkpoint: Any = None) -> Any:
         from learned.tabular import train_qlearning
 
+        # a table trains in minutes: no checkpoint
         return train_qlearning(world, agent, seeds, reward_config=rew)
 
     def _evaluate(self, res: Any, dynamics: Any) -> Any:
@@ -266,17 +278,18 @@ class DDPGBackend(GridAgentBackend):
         out["preset"] = self._preset_name(config)
         return out
 
-    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int], checkpoint: Any = None) -> Any:
         from learned.ddpg import train_ddpg
 
-        return train_ddpg(world, agent, seeds, rew)
+        return train_ddpg(world, agent, seeds, rew, checkpoint=checkpoint)
 
-    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget) -> list[AgentRun]:
+    def train(self, world: World, config: dict[str, Any], seeds: tuple[int, ...], budget: Budget,
+              checkpoint: CheckpointSpec | None = None) -> list[AgentRun]:
         from learned.ddpg import agent_policy, uav_config
         from learned.uav_planner import ContinuousAgentPlanner
 
         agent, rew = self.split(config)
-        res = self._fit(world, agent, rew, list(seeds))
+        res = self._fit(world, agent, rew, list(seeds), _checkpoint(checkpoint))
         ucfg = uav_config(res.config, rew)
         v_max = ucfg.v_max * world.cell_size / ucfg.dt
         m = len(seeds)
@@ -306,10 +319,10 @@ class FRSVGBackend(DDPGBackend):
     package = "learned.frsvg"
     config_name = "FRSVGConfig"
 
-    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int]) -> Any:
+    def _fit(self, world: World, agent: Any, rew: Any, seeds: list[int], checkpoint: Any = None) -> Any:
         from learned.frsvg import train_frsvg
 
-        return train_frsvg(world, agent, seeds, rew)
+        return train_frsvg(world, agent, seeds, rew, checkpoint=checkpoint)
 
 
 def register_all(register: Callable[[str, Callable[[], LearnedBackend]], None]) -> None:

@@ -7,7 +7,9 @@
 - Results do not depend on the executor, on ``jobs`` or on scheduling: every run's seed comes
   from the experiment, and every run (or, for a learned cell, every agent) is independent of the others.
 - Resumable: runs already in the store (status ``ok``) are skipped, so rerunning an interrupted
-  experiment completes exactly the rest. Error rows are retried.
+  experiment completes exactly the rest. Error rows are retried. A learned batch stopped midway
+  resumes from its trainer's last checkpoint (``checkpointing``, :mod:`learned.checkpoint`), with
+  the same bits as an uninterrupted run.
 - The main process is the only writer; each finished cell is one transaction, so killing the
   run loses at most the cells in flight (see :mod:`evaluation.store`). An interrupt
   (``KeyboardInterrupt``) stops the workers first and keeps the cells already written.
@@ -29,6 +31,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from . import harness
 from .executors import make_executor
 from .experiment import Cell, Experiment, validate
+from .learned_types import Checkpointing
 from .store import Store, environment
 
 
@@ -72,15 +75,18 @@ def pending_work(exp: Experiment, store: Store) -> tuple[list[tuple[Cell, tuple[
 
 
 def run_experiment(exp: Experiment, store: Store, *, jobs: int | None = None, executor: str = "local",
-                   scheduler: str | None = None, show_progress: bool = True, console: Console | None = None) -> RunSummary:
+                   scheduler: str | None = None, show_progress: bool = True, console: Console | None = None,
+                   checkpointing: Checkpointing | None = None) -> RunSummary:
     """Validate ``exp`` (if not yet), run what the store lacks, write each cell's runs as it finishes.
 
     ``executor``: ``local`` (a process pool of ``jobs`` workers) or ``dask`` (a LocalCluster of
-    ``jobs`` workers, or the Dask scheduler at ``scheduler``)."""
+    ``jobs`` workers, or the Dask scheduler at ``scheduler``). ``checkpointing``: where learned
+    batches save their trainers while they train, so a batch stopped midway resumes from its last
+    save (``trapbench run`` puts them beside the store; None: no checkpoints)."""
     if not exp.world_hashes:
         validate(exp)
     jobs = default_jobs() if jobs is None else int(jobs)
-    runner = make_executor(executor, jobs, scheduler)
+    runner = make_executor(executor, jobs, scheduler, checkpointing)
     t0 = time.perf_counter()
     env = environment()
     store.put_experiment(exp.name, exp.config_hash, exp.source, exp.path, exp.skipped, exp.world_hashes)

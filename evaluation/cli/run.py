@@ -1,4 +1,5 @@
-"""``trapbench run PRESET_OR_FILE [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--db results.db] [--world W ...]``.
+"""``trapbench run PRESET_OR_FILE [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--db results.db] [--world W ...]
+[--checkpoints DIR | --no-checkpoints] [--checkpoint-every SECONDS]``.
 
 Runs an experiment, then writes its report. Ctrl-C or SIGTERM stops the workers, keeps the
 finished cells in the store, prints "interrupted" and exits 130 (in :mod:`evaluation.cli.main`)."""
@@ -32,6 +33,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--world", action="append", default=None, metavar="WORLD", dest="worlds",
                    help="run only the cells of this world of the experiment; give it again for more (the stored "
                         "definition stays the whole experiment; a later run of all of it skips what is stored)")
+    p.add_argument("--checkpoints", default=None, metavar="DIR",
+                   help="where learned batches save their trainers while they train, so a batch stopped midway "
+                        "(killed, Ctrl-C, a session's end) resumes from its last save with the same result "
+                        "(default: DB.ckpt beside the store; each file is removed when its batch is stored)")
+    p.add_argument("--checkpoint-every", type=float, default=600.0, metavar="SECONDS",
+                   help="seconds of training between two saves of a batch (default 600)")
+    p.add_argument("--no-checkpoints", action="store_true", help="train every batch from its start, saving nothing")
     p.set_defaults(handler=_run)
 
 
@@ -40,11 +48,18 @@ def _run(args: argparse.Namespace) -> int:
 
     from ..executors import terminate_as_interrupt
     from ..experiment import check_replaces, load_experiment, validate
+    from ..learned_types import Checkpointing
     from ..runner import pending_work, run_experiment
     from ..store import Store
 
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {args.jobs}")
+    if not args.checkpoint_every > 0:
+        raise ParameterError(f"--checkpoint-every must be a positive number of seconds, got {args.checkpoint_every}")
+    if args.no_checkpoints and args.checkpoints is not None:
+        raise ParameterError("give --checkpoints DIR or --no-checkpoints, not both")
+    checkpointing = None if args.no_checkpoints else Checkpointing(args.checkpoints or f"{args.db}.ckpt",
+                                                                    args.checkpoint_every)
     exp = validate(load_experiment(args.experiment))
     if args.worlds is not None:
         exp = exp.only_worlds(args.worlds)
@@ -62,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
             return 0
         with terminate_as_interrupt():
             summary = run_experiment(exp, store, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
-                                     show_progress=not args.quiet, console=err_console)
+                                     show_progress=not args.quiet, console=err_console, checkpointing=checkpointing)
         console.print(f"{exp.name}: {summary.done_runs} runs done, {summary.skipped_runs} already stored, "
                       f"{summary.error_runs} failed ({summary.failed_cells} cells) in {summary.elapsed_s:.1f} s "
                       f"→ {args.db}", highlight=False)

@@ -42,6 +42,7 @@ from worldgen.planning import Outcome
 from worldgen.world import World
 
 from learned.batched_uav import BatchedUAVEnv
+from learned.checkpoint import Checkpoint, Resumable
 from learned.dqn.numerics import flush_denormals
 from learned.gridenv import RolloutResult, reward_config_dict
 from learned.lockstep import EpisodeCurves, LockstepTrainer, Progress, TrainResult, check_gamma
@@ -239,7 +240,7 @@ class AgentGroup:
         self.ids = self.ids[keep]
 
 
-class BatchedActorCriticTrainer:
+class BatchedActorCriticTrainer(Resumable):
     """M agents of one actor-critic algorithm (``algorithm``), one per seed, in groups (module docstring)."""
 
     algorithm: type[Algorithm] = Algorithm
@@ -277,25 +278,34 @@ class BatchedActorCriticTrainer:
                     final[k][glob] = v[loc]
 
     def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200,
-            max_env_steps: int | None = None) -> TrainResult:
-        """Train until every agent has finished its episodes (or ``max_env_steps`` lockstep steps)."""
+            max_env_steps: int | None = None, checkpoint: Checkpoint | None = None) -> TrainResult:
+        """Train until every agent has finished its episodes (or ``max_env_steps`` lockstep steps).
+        With a ``checkpoint`` the trainer saves itself there now and then; a trainer loaded from one
+        continues where it was saved (:mod:`learned.checkpoint`, same bits)."""
         with flush_denormals():
-            return self._train(progress, progress_every, max_env_steps)
+            return self._train(progress, progress_every, max_env_steps, checkpoint)
+
+    def _fresh_loop(self) -> dict[str, Any]:
+        """The training loop's state before the first step (global rows)."""
+        M, E = self.m, self.cfg.episodes
+        return {"curves": EpisodeCurves(M, E), "done_eps": np.zeros(M, dtype=np.int64), "ep_crash": np.zeros(M, dtype=bool),
+                "ep_scale": np.zeros(M),      # exploration scale of each episode's first step
+                "fresh": np.ones(M, dtype=bool),   # the next step is an episode's first
+                "losses": [], "obs": self.env.reset(), "env_steps": 0, "agent_steps": 0, "elapsed": 0.0}
 
     def _train(self, progress: Callable[[Progress], None] | None, progress_every: int,
-               max_env_steps: int | None) -> TrainResult:
-        if self.final_actor:
-            raise ParameterError("this trainer has finished training; make a new one")
+               max_env_steps: int | None, checkpoint: Checkpoint | None = None) -> TrainResult:
+        loop = self._resumed()
+        if loop is None:
+            if self.final_actor:
+                raise ParameterError("this trainer has finished training; make a new one")
+            loop = self._fresh_loop()
         cfg, M, E = self.cfg, self.m, self.cfg.episodes
-        curves = EpisodeCurves(M, E)
-        done_eps = np.zeros(M, dtype=np.int64)
-        ep_crash = np.zeros(M, dtype=bool)
-        ep_scale = np.zeros(M)                 # exploration scale of each episode's first step
-        fresh = np.ones(M, dtype=bool)         # the next step is an episode's first
-        losses: list[np.ndarray] = []
-        obs = self.env.reset()
-        env_steps = agent_steps = 0
-        t0 = time.perf_counter()
+        curves, done_eps, ep_crash, ep_scale = loop["curves"], loop["done_eps"], loop["ep_crash"], loop["ep_scale"]
+        fresh, obs = loop["fresh"], loop["obs"]
+        losses: list[np.ndarray] = loop["losses"]
+        env_steps, agent_steps = loop["env_steps"], loop["agent_steps"]
+        t0 = time.perf_counter() - loop["elapsed"]
         v_max = self.env.v_max
         while self.groups and (max_env_steps is None or env_steps < max_env_steps):
             actions = np.zeros((M, 2))
@@ -342,6 +352,9 @@ class BatchedActorCriticTrainer:
                         g.drop(~just)
             if progress is not None and env_steps % progress_every == 0:
                 progress(self._snapshot(env_steps, agent_steps, done_eps, curves.success, t0))
+            if self.groups:
+                self._checkpoint(checkpoint, {**loop, "fresh": fresh, "obs": obs, "env_steps": env_steps,
+                                              "agent_steps": agent_steps, "elapsed": time.perf_counter() - t0})
         wall = time.perf_counter() - t0
         for g in self.groups:  # stopped by max_env_steps: the current weights
             self._record_final(g, np.arange(g.size))
@@ -417,7 +430,18 @@ def evaluate_greedy(params: Net, shape: NetShape, world: World, config: UAVConfi
     return RolloutResult([o for o in outcome if o is not None], [np.asarray(p) for p in paths])
 
 
+def train_resumable(trainer_class: type[BatchedActorCriticTrainer], world: World | str, config: ActorCriticConfig,
+                    seeds: Sequence[int], reward_config: RewardConfig | None = None,
+                    progress: Callable[[Progress], None] | None = None,
+                    checkpoint: Checkpoint | None = None) -> TrainResult:
+    """Train one agent per seed with ``trainer_class``; with a ``checkpoint``, resume the trainer
+    saved there (if any) and save it there while training."""
+    saved = None if checkpoint is None else checkpoint.load()
+    trainer = saved if type(saved) is trainer_class else trainer_class(world, config, seeds, reward_config)
+    return trainer.run(progress, checkpoint=checkpoint)
+
+
 def train_ddpg(world: World | str, config: DDPGConfig, seeds: Sequence[int], reward_config: RewardConfig | None = None,
-               progress: Callable[[Progress], None] | None = None) -> TrainResult:
+               progress: Callable[[Progress], None] | None = None, checkpoint: Checkpoint | None = None) -> TrainResult:
     """Train one agent per seed with the batched trainer (see :class:`BatchedDDPGTrainer`)."""
-    return BatchedDDPGTrainer(world, config, seeds, reward_config).run(progress)
+    return train_resumable(BatchedDDPGTrainer, world, config, seeds, reward_config, progress, checkpoint)

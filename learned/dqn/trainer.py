@@ -41,6 +41,7 @@ import torch
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
+from learned.checkpoint import Checkpoint, Resumable
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
 from learned.lockstep import EpisodeCurves, LockstepTrainer, Progress, TrainResult, epsilon_greedy
 from learned.rng import EXPLORE, SAMPLE, AgentStreams, init_seed
@@ -86,7 +87,7 @@ def clip_per_agent(params: Params, max_norm: float) -> None:
         p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
 
 
-class BatchedDQNTrainer(LockstepTrainer):
+class BatchedDQNTrainer(Resumable, LockstepTrainer):
     """M agents, one per seed; see the module docstring for the exact update."""
 
     def __init__(self, world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
@@ -196,32 +197,41 @@ class BatchedDQNTrainer(LockstepTrainer):
         self.m = int(keep.sum())
 
     def run(self, progress: Callable[[Progress], None] | None = None, progress_every: int = 200,
-            max_env_steps: int | None = None) -> TrainResult:
+            max_env_steps: int | None = None, checkpoint: Checkpoint | None = None) -> TrainResult:
         """Train until every agent has finished its episodes (or ``max_env_steps`` lockstep steps,
         after which unfinished agents keep their current weights and unplayed episodes stay 0).
 
         Agents that have finished are dropped from the batch (see :meth:`_drop`), so one trainer
         runs once to completion; a run stopped by ``max_env_steps`` may be continued by calling
-        ``run`` again (its episodes are then counted afresh). Denormals are flushed to zero
-        meanwhile (:mod:`learned.dqn.numerics`: same bits, much faster Adam)."""
+        ``run`` again (its episodes are then counted afresh). With a ``checkpoint`` the trainer
+        saves itself there now and then; a trainer loaded from one continues where it was saved
+        (:mod:`learned.checkpoint`, same bits). Denormals are flushed to zero meanwhile
+        (:mod:`learned.dqn.numerics`: same bits, much faster Adam)."""
         with flush_denormals():
-            return self._train(progress, progress_every, max_env_steps)
+            return self._train(progress, progress_every, max_env_steps, checkpoint)
+
+    def _fresh_loop(self) -> dict[str, Any]:
+        """The training loop's state before the first step (rows: local, first ``self.m`` used, or global)."""
+        M, E = self.m_total, self.cfg.episodes
+        return {"curves": EpisodeCurves(M, E), "ep_crash": np.zeros(M, dtype=bool), "done_eps": np.zeros(M, dtype=np.int64),
+                "done_global": np.zeros(M, dtype=np.int64), "losses": [],
+                "final": [torch.zeros_like(p, requires_grad=False) for p in self.online],
+                "best": [torch.zeros_like(p, requires_grad=False) for p in self.online] if self.cfg.keep == "best" else None,
+                "state": self.env.reset(), "agent_steps": 0, "env_steps": 0, "elapsed": 0.0}
 
     def _train(self, progress: Callable[[Progress], None] | None, progress_every: int,
-               max_env_steps: int | None) -> TrainResult:
-        if self.m < self.m_total:
-            raise ParameterError("this trainer has finished training (its agents left the batch); make a new one")
+               max_env_steps: int | None, checkpoint: Checkpoint | None = None) -> TrainResult:
+        loop = self._resumed()
+        if loop is None:
+            if self.m < self.m_total:
+                raise ParameterError("this trainer has finished training (its agents left the batch); make a new one")
+            loop = self._fresh_loop()
         cfg, M, E = self.cfg, self.m_total, self.cfg.episodes
-        curves = EpisodeCurves(M, E)
-        ep_crash = np.zeros(M, dtype=bool)   # local rows (first self.m entries used)
-        done_eps = np.zeros(M, dtype=np.int64)  # local rows
-        done_global = np.zeros(M, dtype=np.int64)
-        losses: list[np.ndarray] = []
-        final = [torch.zeros_like(p, requires_grad=False) for p in self.online]
-        best = [torch.zeros_like(p, requires_grad=False) for p in self.online] if cfg.keep == "best" else None
-        state = self.env.reset()
-        agent_steps = env_steps = 0
-        t0 = time.perf_counter()
+        curves, ep_crash, done_eps, done_global = loop["curves"], loop["ep_crash"], loop["done_eps"], loop["done_global"]
+        losses: list[np.ndarray] = loop["losses"]
+        final, best, state = loop["final"], loop["best"], loop["state"]
+        agent_steps, env_steps = loop["agent_steps"], loop["env_steps"]
+        t0 = time.perf_counter() - loop["elapsed"]
         while self.m > 0 and (max_env_steps is None or env_steps < max_env_steps):
             m = self.m
             gid = self.alive
@@ -269,6 +279,9 @@ class BatchedDQNTrainer(LockstepTrainer):
                     ep_crash[: self.m] = ec[keep]
             if progress is not None and env_steps % progress_every == 0:
                 progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
+            if self.m > 0:
+                self._checkpoint(checkpoint, {**loop, "state": state, "agent_steps": agent_steps, "env_steps": env_steps,
+                                              "elapsed": time.perf_counter() - t0})
         wall = time.perf_counter() - t0
         if progress is not None:
             progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
@@ -306,9 +319,14 @@ class BatchedDQNTrainer(LockstepTrainer):
 
 
 def train_agents(world: World, config: DQNConfig, seeds: Sequence[int], reward: Any = None,
-                 reward_config: Any = None, progress: Callable[[Progress], None] | None = None) -> TrainResult:
-    """Train one agent per seed with the batched trainer (see :class:`BatchedDQNTrainer`)."""
-    return BatchedDQNTrainer(world, config, seeds, reward=reward, reward_config=reward_config).run(progress)
+                 reward_config: Any = None, progress: Callable[[Progress], None] | None = None,
+                 checkpoint: Checkpoint | None = None) -> TrainResult:
+    """Train one agent per seed with the batched trainer (see :class:`BatchedDQNTrainer`); with a
+    ``checkpoint``, resume the trainer saved there (if any) and save it there while training."""
+    saved = None if checkpoint is None else checkpoint.load()
+    trainer = saved if isinstance(saved, BatchedDQNTrainer) else \
+        BatchedDQNTrainer(world, config, seeds, reward=reward, reward_config=reward_config)
+    return trainer.run(progress, checkpoint=checkpoint)
 
 
 def agent_seeds(seed: int, agents: int) -> list[int]:

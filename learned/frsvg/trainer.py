@@ -14,7 +14,7 @@ each episode's first observation.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -22,7 +22,8 @@ import torch
 from worldgen.world import World
 
 from learned.ddpg.losses import Policy
-from learned.ddpg.trainer import Algorithm, BatchedActorCriticTrainer, gaussian, normals
+from learned.checkpoint import Checkpoint
+from learned.ddpg.trainer import Algorithm, BatchedActorCriticTrainer, gaussian, normals, train_resumable
 from learned.lockstep import Progress, TrainResult
 from learned.rewards import RewardConfig
 from learned.rng import AgentStreams
@@ -73,6 +74,6 @@ class BatchedFRSVGTrainer(BatchedActorCriticTrainer):
 
 def train_frsvg(world: World | str, config: FRSVGConfig, seeds: Sequence[int],
                 reward_config: RewardConfig | None = None,
-                progress: Callable[[Progress], None] | None = None, **run: Any) -> TrainResult:
-    """Train one FRSVG agent per seed with the batched trainer."""
-    return BatchedFRSVGTrainer(world, config, seeds, reward_config).run(progress, **run)
+                progress: Callable[[Progress], None] | None = None, checkpoint: Checkpoint | None = None) -> TrainResult:
+    """Train one FRSVG agent per seed with the batched trainer (resumed from and saved to ``checkpoint``, if given)."""
+    return train_resumable(BatchedFRSVGTrainer, world, config, seeds, reward_config, progress, checkpoint)
