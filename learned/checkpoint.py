@@ -80,10 +80,8 @@ class Resumable:
 
     _loop: dict[str, Any] | None = None
 
-    def _checkpoint(self, checkpoint: Checkpoint | None, loop: dict[str, Any]) -> None:
-        """Save this trainer with its loop state ``loop`` if ``checkpoint`` is due."""
-        if checkpoint is None or not checkpoint.due():
-            return
+    def _save(self, checkpoint: Checkpoint, loop: dict[str, Any]) -> None:
+        """Save this trainer with its loop state ``loop`` (the loop calls it when ``checkpoint.due()``)."""
         self._loop = loop
         try:
             checkpoint.save(self)

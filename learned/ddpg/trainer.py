@@ -352,9 +352,9 @@ class BatchedActorCriticTrainer(Resumable):
                         g.drop(~just)
             if progress is not None and env_steps % progress_every == 0:
                 progress(self._snapshot(env_steps, agent_steps, done_eps, curves.success, t0))
-            if self.groups:
-                self._checkpoint(checkpoint, {**loop, "fresh": fresh, "obs": obs, "env_steps": env_steps,
-                                              "agent_steps": agent_steps, "elapsed": time.perf_counter() - t0})
+            if checkpoint is not None and self.groups and checkpoint.due():
+                self._save(checkpoint, {**loop, "fresh": fresh, "obs": obs, "env_steps": env_steps,
+                                        "agent_steps": agent_steps, "elapsed": time.perf_counter() - t0})
         wall = time.perf_counter() - t0
         for g in self.groups:  # stopped by max_env_steps: the current weights
             self._record_final(g, np.arange(g.size))

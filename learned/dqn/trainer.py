@@ -279,9 +279,9 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
                     ep_crash[: self.m] = ec[keep]
             if progress is not None and env_steps % progress_every == 0:
                 progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
-            if self.m > 0:
-                self._checkpoint(checkpoint, {**loop, "state": state, "agent_steps": agent_steps, "env_steps": env_steps,
-                                              "elapsed": time.perf_counter() - t0})
+            if checkpoint is not None and self.m > 0 and checkpoint.due():
+                self._save(checkpoint, {**loop, "state": state, "agent_steps": agent_steps, "env_steps": env_steps,
+                                        "elapsed": time.perf_counter() - t0})
         wall = time.perf_counter() - t0
         if progress is not None:
             progress(self._snapshot(env_steps, agent_steps, done_global, curves.success, t0))
