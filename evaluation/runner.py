@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -74,6 +75,15 @@ def pending_work(exp: Experiment, store: Store) -> tuple[list[tuple[Cell, tuple[
     return work, skipped
 
 
+def cell_line(n: int, total: int, title: str, recs: list[harness.RunRecord], elapsed_s: float) -> str:
+    """One plain line per stored cell, for a run whose progress goes to a file (a background run's log,
+    where the live bar does not draw): when, how far, which cell, and its outcomes."""
+    counts = Counter(r.outcome if r.status == "ok" else "error" for r in recs)
+    outcomes = ", ".join(f"{counts[k]} {k}" for k in ("reached", "trapped", "crashed", "failed", "error") if counts[k])
+    return (f"{time.strftime('%Y-%m-%d %H:%M:%S')} [{n}/{total} units, {elapsed_s / 60:.1f} min] {title}: "
+            f"{len(recs)} runs ({outcomes or 'no outcome'})")
+
+
 def run_experiment(exp: Experiment, store: Store, *, jobs: int | None = None, executor: str = "local",
                    scheduler: str | None = None, show_progress: bool = True, console: Console | None = None,
                    checkpointing: Checkpointing | None = None) -> RunSummary:
@@ -102,6 +112,8 @@ def run_experiment(exp: Experiment, store: Store, *, jobs: int | None = None, ex
     with progress:
         task = progress.add_task(exp.name, total=len(work), running=0, failed=0)
 
+        finished = [0]
+
         def done(i: int, recs: list[harness.RunRecord], worker_env: dict[str, Any] | None) -> None:
             cell = work[i][0]
             store.put_runs(recs, exp.name, cfg_hashes, worker_env or env)
@@ -113,6 +125,10 @@ def run_experiment(exp: Experiment, store: Store, *, jobs: int | None = None, ex
                 if len(summary.errors) < 10:
                     summary.errors.append(f"{cell.title}: {(errs[0].error or '').strip().splitlines()[-1]}")
             progress.update(task, advance=1, failed=summary.failed_cells)
+            finished[0] += 1
+            if show_progress and not console.is_terminal:
+                console.print(cell_line(finished[0], len(work), cell.title, recs, time.perf_counter() - t0),
+                              highlight=False, soft_wrap=True)
 
         def running(n: int) -> None:
             progress.update(task, running=n)

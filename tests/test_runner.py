@@ -220,3 +220,24 @@ def test_a_run_world_by_world_stores_the_runs_of_the_whole_experiment(tmp_path: 
     assert skipped == exp.n_runs() // 2 - 1
     with pytest.raises(ParameterError, match="--world 'nowhere' is not among its worlds"):
         exp.only_worlds(["evaltest-open", "nowhere"])
+
+
+def test_a_run_logging_to_a_file_prints_one_line_per_stored_unit(tmp_path: Path) -> None:
+    import io
+
+    from rich.console import Console
+
+    out = io.StringIO()
+    exp = validate(parse_experiment(EXP, "e"))
+    work, _ = pending_work(exp, Store(tmp_path / "x.db"))
+    with Store(tmp_path / "y.db") as store:
+        run_experiment(exp, store, jobs=1, console=Console(file=out, force_terminal=False, width=300))
+        rows = store.runs()
+    lines = [ln for ln in out.getvalue().splitlines() if " units, " in ln]
+    assert len(lines) == len(work) and f"[{len(work)}/{len(work)} units" in lines[-1]
+    walk = [ln for ln in lines if "evaltest-walk on evaltest-open" in ln]
+    assert len(walk) == 3                          # 6 seeds in chunks of 2
+    stored = sum(r["outcome"] == "reached" for r in rows if r["label"] == "evaltest-walk" and r["world"] == "evaltest-open")
+    said = sum(int(ln.split("(")[-1].split(" reached")[0]) for ln in walk if " reached" in ln)
+    assert said == stored > 0
+    assert any("error" in ln for ln in lines if "evaltest-boom" in ln)   # the failing seed is counted
