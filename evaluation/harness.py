@@ -37,7 +37,6 @@ import os
 import sys
 import time
 import traceback
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -160,11 +159,9 @@ def _run_learned(cell: Cell, seeds: tuple[int, ...], checkpointing: Checkpointin
     except Exception as exc:  # noqa: BLE001
         return [_error(r, exc) for r in recs]
     if spec is not None:  # trained: the runs are in memory, the driver stores them next
-        Path(spec.path).unlink(missing_ok=True)
-        try:
-            Path(spec.path).parent.rmdir()  # the last unit's: no empty folder left beside the store
-        except OSError:
-            pass
+        from learned.checkpoint import Checkpoint
+
+        Checkpoint(spec.path, spec.key).clear()
     t1 = time.time()
     for rec, a in zip(recs, agents):
         try:

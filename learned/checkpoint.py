@@ -21,7 +21,7 @@ import os
 import pickle
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 #: Seconds of training between two saves (a run stopped at a random time loses half of it on average).
 DEFAULT_EVERY_S = 600.0
@@ -66,10 +66,19 @@ class Checkpoint:
         self.saves += 1
         self._last = time.monotonic()
 
+    def resume_or(self, cls: type, make: Callable[[], Any]) -> Any:
+        """The ``cls`` trainer saved under this key, else a new one from ``make()``."""
+        saved = self.load()
+        return saved if type(saved) is cls else make()
+
     def clear(self) -> None:
-        """Remove the file (the batch finished)."""
+        """Remove the file, a save's leftover temporary and the folder once empty (the batch finished)."""
         for p in (self.path, self.path.with_name(self.path.name + ".tmp")):
             p.unlink(missing_ok=True)
+        try:
+            self.path.parent.rmdir()
+        except OSError:
+            pass
 
 
 class Resumable:

@@ -131,8 +131,9 @@ def test_a_checkpoint_of_another_batch_or_unreadable_is_ignored(tmp_path: Path) 
     assert Checkpoint(path, "two").load() is None
     path.write_bytes(b"not a checkpoint")
     assert Checkpoint(path, "one").load() is None
+    path.with_name(path.name + ".tmp").write_bytes(b"a save killed midway")
     Checkpoint(path, "one").clear()
-    assert not path.exists()
+    assert not path.exists() and not tmp_path.exists()     # file, leftover temporary and empty folder
     with pytest.raises(ValueError):
         Checkpoint(path, "one", every_s=float("nan"))
 

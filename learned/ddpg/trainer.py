@@ -436,8 +436,10 @@ def train_resumable(trainer_class: type[BatchedActorCriticTrainer], world: World
                     checkpoint: Checkpoint | None = None) -> TrainResult:
     """Train one agent per seed with ``trainer_class``; with a ``checkpoint``, resume the trainer
     saved there (if any) and save it there while training."""
-    saved = None if checkpoint is None else checkpoint.load()
-    trainer = saved if type(saved) is trainer_class else trainer_class(world, config, seeds, reward_config)
+    def make() -> BatchedActorCriticTrainer:
+        return trainer_class(world, config, seeds, reward_config)
+
+    trainer = make() if checkpoint is None else checkpoint.resume_or(trainer_class, make)
     return trainer.run(progress, checkpoint=checkpoint)
 
 

@@ -323,9 +323,10 @@ def train_agents(world: World, config: DQNConfig, seeds: Sequence[int], reward: 
                  checkpoint: Checkpoint | None = None) -> TrainResult:
     """Train one agent per seed with the batched trainer (see :class:`BatchedDQNTrainer`); with a
     ``checkpoint``, resume the trainer saved there (if any) and save it there while training."""
-    saved = None if checkpoint is None else checkpoint.load()
-    trainer = saved if isinstance(saved, BatchedDQNTrainer) else \
-        BatchedDQNTrainer(world, config, seeds, reward=reward, reward_config=reward_config)
+    def make() -> BatchedDQNTrainer:
+        return BatchedDQNTrainer(world, config, seeds, reward=reward, reward_config=reward_config)
+
+    trainer = make() if checkpoint is None else checkpoint.resume_or(BatchedDQNTrainer, make)
     return trainer.run(progress, checkpoint=checkpoint)
 
 
