@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from worldgen.distance import (_COST, _DC, _DR, _before, _sift_down, _sift_up, check_cell, check_grid, distance_field,
+from worldgen.distance import (_COST, _DC, _DR, _sift_down, _sift_up, check_cell, check_grid, distance_field,
                                prepared_grid)
 from worldgen.errors import ParameterError
 from worldgen.planning import Budget, Outcome, PlanResult, cells_to_trajectory

@@ -33,18 +33,17 @@ import os
 import re
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from worldgen.errors import TrapbenchError, UnknownNameError
+from worldgen.errors import TrapbenchError
 
 from . import figures
 from .experiment import Entry
-from .planned import Planned, experiment_run_keys, planned_runs
-from .stats import Interval, bootstrap_ci, iqm, wilson
+from .planned import planned_runs
+from .stats import Interval, bootstrap_ci, wilson
 from .store import Store, environment
 from .sweep import sweep_section
 from .timing import format_seconds, split_time

@@ -159,7 +159,7 @@ def sweep_section(L: list[str], exp: Any, entries: list[Any], worlds: list[str],
         if len(sweep.panels) > 1:
             L.append(f"**{panel_title(pn)}**")
             L.append("")
-        L.append(f"| row | " + " | ".join(f"{sweep.key}={lv}" for lv in sweep.levels) + " | fails from |")
+        L.append("| row | " + " | ".join(f"{sweep.key}={lv}" for lv in sweep.levels) + " | fails from |")
         L.append("|---|" + "---|" * (len(sweep.levels) + 1))
         for e in run:
             ivs = rates[(e.label, pn)]

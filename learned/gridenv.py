@@ -58,6 +58,8 @@ from worldgen.grid import MOVES
 from worldgen.planning import Outcome
 from worldgen.world import World
 
+from .modes import CrashMode, StartMode, check_crash, check_start
+
 if TYPE_CHECKING:
     from worldgen.segmentation import Segmentation
 
@@ -69,8 +71,6 @@ MOVE_ARRAY = np.array(MOVES, dtype=np.int64)
 #: of the paper's 4-in/1-out Q network (diagonals are (±1, ±1), not normalised).
 MOVE_DXDY = np.array([(dc, dr) for dr, dc in MOVES], dtype=np.float32)
 
-CrashMode = Literal["end", "refuse"]
-StartMode = Literal["fixed", "random"]
 #: The agent's position input: ``position`` = ``[x, y]`` centred in (−1, 1) (the paper's normalised
 #: position); ``rowcol`` = one-hot row and one-hot column (H + W inputs; see :func:`input_table`).
 Inputs = Literal["position", "rowcol"]
@@ -374,12 +374,6 @@ def make_grid_reward(world: World, config: Any) -> Any:
     return build_grid_reward(world, config)
 
 
-def check_start(start: Any) -> None:
-    """Raise ParameterError unless ``start`` is a start mode."""
-    if start not in ("fixed", "random"):
-        raise ParameterError(f"start mode must be 'fixed' or 'random' (exploring starts), got {start!r}")
-
-
 def env_setup(world: World, reward: Any, reward_config: Any, step_cap: Any, crash: str,
               start: str = "fixed") -> tuple[Any, GridDynamics, int]:
     """Validate the settings shared by the single and batched envs; (reward, dynamics, step cap).
@@ -387,8 +381,7 @@ def env_setup(world: World, reward: Any, reward_config: Any, step_cap: Any, cras
     ``reward`` None builds it from ``reward_config`` (None = ``RewardConfig()`` defaults). The
     dynamics track the entry border when the reward uses the entry RS reading.
     """
-    if crash not in ("end", "refuse"):
-        raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
+    check_crash(crash)
     check_step_cap(step_cap)
     check_start(start)
     if reward is None:

@@ -30,8 +30,9 @@ from worldgen.planning import Outcome
 from worldgen.world import World
 
 from .batched_env import BatchStep, BatchedGridEnv
-from .gridenv import RolloutResult, check_start, check_step_cap
+from .gridenv import RolloutResult, check_step_cap
 from .metrics import episodes_to_converge, greedy_episodes_to_converge
+from .modes import check_choice, check_crash, check_start
 
 
 class EpisodeSchedule:
@@ -64,16 +65,13 @@ class EpisodeSchedule:
         if not (0.0 <= self.eps_min <= self.eps_start <= 1.0) or self.eps_step < 0:
             raise ParameterError(f"need 0 <= eps_min <= eps_start <= 1 and eps_step >= 0, got "
                                  f"{self.eps_start}, {self.eps_step}, {self.eps_min}")
-        if self.crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
+        check_crash(self.crash)
         check_start(self.start)
         if isinstance(self.eval_every, bool) or int(self.eval_every) != self.eval_every or self.eval_every < 0:
             raise ParameterError(f"eval_every must be a non-negative integer (0: no greedy evaluation), "
                                  f"got {self.eval_every!r}")
-        if self.converge_on not in ("training", "greedy"):
-            raise ParameterError(f"converge_on must be 'training' or 'greedy', got {self.converge_on!r}")
-        if self.keep not in ("final", "best"):
-            raise ParameterError(f"keep must be 'final' or 'best', got {self.keep!r}")
+        check_choice("converge_on", self.converge_on, ("training", "greedy"))
+        check_choice("keep", self.keep, ("final", "best"))
         for name, v in (("converge_on", "greedy"), ("keep", "best")):
             if getattr(self, name) == v and not self.eval_every:
                 raise ParameterError(f"{name} = {v!r} needs the greedy evaluation during training (eval_every >= 1)")

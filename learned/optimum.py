@@ -52,6 +52,7 @@ from worldgen.planning import Outcome
 from worldgen.world import World
 
 from .gridenv import GridDynamics, greedy_rollout, grid_dynamics, resolve_step_cap, transition_reward
+from .modes import check_crash
 from .rewards import RewardConfig, build_grid_reward
 
 __all__ = ["TransitionTable", "Optimum", "transition_table", "value_iteration", "solve"]
@@ -280,8 +281,7 @@ def solve(world: World, reward_config: RewardConfig = RewardConfig(), crash: str
     ``step_cap`` (None, ``"HW"`` or an int; :func:`learned.gridenv.resolve_step_cap`) caps the greedy rollout only
     (module docstring).
     """
-    if crash not in ("end", "refuse"):
-        raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
+    check_crash(crash)
     cap = resolve_step_cap(world, step_cap)
     if reward is None:
         reward = build_grid_reward(world, reward_config)

@@ -32,7 +32,8 @@ from numba import njit
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from .gridenv import ExploringStarts, GridDynamics, check_start, resolve_step_cap
+from .gridenv import ExploringStarts, GridDynamics, resolve_step_cap
+from .modes import check_crash, check_start
 
 __all__ = ["Reach", "reach_probability", "random_walk_tables"]
 
@@ -117,8 +118,7 @@ class Reach:
 def reach_probability(world: World, crash: str = "end", step_cap: Any = None, start: str = "fixed",
                       rtol: float = 1e-9) -> Reach:
     """The exact probability that a uniform random walker reaches the goal in one episode (module docstring)."""
-    if crash not in ("end", "refuse"):
-        raise ParameterError(f"crash mode must be 'end' or 'refuse', got {crash!r}")
+    check_crash(crash)
     check_start(start)
     if not rtol >= 0:
         raise ParameterError(f"reach tolerance must be >= 0, got {rtol}")

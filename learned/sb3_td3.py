@@ -42,6 +42,7 @@ import torch
 
 from worldgen.errors import ParameterError
 
+from .modes import check_start
 from .rewards import RewardConfig
 from .uavenv import UAVConfig, UAVNavEnv
 
@@ -76,8 +77,7 @@ class TD3Settings:
             raise ParameterError(f"learning_starts must be a non-negative integer, got {self.learning_starts!r}")
         if not self.sigma >= 0:
             raise ParameterError(f"sigma must be >= 0, got {self.sigma!r}")
-        if self.start not in ("fixed", "random"):
-            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
+        check_start(self.start)
 
 
 @dataclass

@@ -47,6 +47,7 @@ from worldgen.world import World
 from learned.dqn.config import DQNConfig
 from learned.gridenv import GridDynamics, RolloutResult, greedy_rollout, reward_config_dict
 from learned.lockstep import EpisodeCurves, EpisodeSchedule, LockstepTrainer, Progress, TrainResult, epsilon_greedy
+from learned.modes import check_choice
 from learned.rng import EXPLORE, TIES, AgentStreams
 
 #: Bump whenever a change alters what tabular training produces for the same config and seed
@@ -83,8 +84,7 @@ class QLearningConfig(EpisodeSchedule):
             raise ParameterError(f"algo must be 'qlearning', got {self.algo!r}")
         if not 0.0 < self.alpha <= 1.0:
             raise ParameterError(f"alpha (learning rate) must be in (0, 1], got {self.alpha!r}")
-        if self.ties not in ("random", "first"):
-            raise ParameterError(f"ties must be 'random' or 'first', got {self.ties!r}")
+        check_choice("ties", self.ties, ("random", "first"))
         if not np.isfinite(self.q_init):
             raise ParameterError(f"q_init must be finite, got {self.q_init!r}")
         self.check_episode_settings()

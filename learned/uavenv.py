@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal, Sequence
+from typing import Any, Sequence
 
 import cv2
 import gymnasium as gym
@@ -64,17 +64,12 @@ from worldgen.continuous import ContinuousWorld, _trace
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
+from .modes import CrashMode, InputMode, MapMode, StartMode, check_uav_modes
 from .rewards import RewardConfig
 from .uav_geometry import RayCaster, segment_clear_edges
 from .uav_reward import UAVReward
 
 ENV_ID = "trapbench/UAVNav-v0"
-CrashMode = Literal["end", "refuse"]
-MapMode = Literal["known", "observed"]
-StartMode = Literal["fixed", "random"]
-#: The position inputs: ``position``, the paper's x / W and y / H; ``rowcol``, those and a one-hot
-#: of the column and of the row the UAV is in (W + H more inputs; the grid agents' ``rowcol``).
-InputMode = Literal["position", "rowcol"]
 OBS_DIM_EXTRA = 4  # speed, x, y, z
 
 
@@ -108,14 +103,7 @@ class UAVConfig:
         if self.step_cap is not None and (isinstance(self.step_cap, bool) or int(self.step_cap) != self.step_cap
                                           or self.step_cap < 1):
             raise ParameterError(f"step cap must be a positive integer, got step_cap={self.step_cap!r}")
-        if self.crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
-        if self.map not in ("known", "observed"):
-            raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
-        if self.start not in ("fixed", "random"):
-            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
-        if self.inputs not in ("position", "rowcol"):
-            raise ParameterError(f"inputs must be 'position' or 'rowcol', got {self.inputs!r}")
+        check_uav_modes(self.crash, self.map, self.start, self.inputs)
         if not isinstance(self.reward, RewardConfig):
             raise ParameterError(f"reward must be a learned.rewards.RewardConfig, got {type(self.reward).__name__}")
 

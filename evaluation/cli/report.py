@@ -75,7 +75,8 @@ def _report(args: argparse.Namespace) -> int:
 def _report_store(args: argparse.Namespace, db: str, sources: list[str]) -> int:
     from worldgen.errors import ParameterError, UnknownNameError
 
-    from ..report import experiment_run_keys, write_report
+    from ..planned import experiment_run_keys
+    from ..report import write_report
     from ..store import Store
 
     where = " + ".join(sources)

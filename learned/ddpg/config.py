@@ -26,6 +26,8 @@ import numpy as np
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
+from ..modes import CrashMode, InputMode, MapMode, StartMode, check_choice, check_uav_modes
+
 #: ``episode``: BPTT over whole episodes from a zero state (RDPG); ``window``: fixed windows
 #: started from the stored recurrent state after a burn-in prefix (R2D2).
 BPTT = Literal["episode", "window"]
@@ -67,10 +69,10 @@ class ActorCriticConfig:
     mu_penalty: float = 0.0                      # λ: actor loss + λ · ½ mean μ² of the pre-squash mean (SAC's 1e-3; not the paper's)
     episodes: int = 10000
     step_cap: int | None = None                  # None: 2 (H + W)
-    crash: Literal["end", "refuse"] = "end"
-    map: Literal["known", "observed"] = "known"
-    start: Literal["fixed", "random"] = "fixed"    # training episodes: the world's start or exploring starts
-    inputs: Literal["position", "rowcol"] = "position"   # rowcol: + one-hot column and row (learned.uavenv.InputMode)
+    crash: CrashMode = "end"
+    map: MapMode = "known"
+    start: StartMode = "fixed"                   # training episodes: the world's start or exploring starts
+    inputs: InputMode = "position"               # rowcol: + one-hot column and row (learned.modes.InputMode)
     group_size: int = 10                         # agents per stacked group (cache working set)
     converge_window: int = 20
     converge_threshold: float = 0.8
@@ -86,8 +88,7 @@ class ActorCriticConfig:
         _positive_int("lstm", self.lstm, allow_zero=True)
         if self.lstm and not self.critic_pre:
             raise ParameterError("the recurrent critic needs at least one critic_pre layer before its LSTM")
-        if self.bptt not in ("episode", "window"):
-            raise ParameterError(f"bptt must be 'episode' or 'window', got {self.bptt!r}")
+        check_choice("bptt", self.bptt, ("episode", "window"))
         _positive_int("window", self.window)
         _positive_int("burn_in", self.burn_in, allow_zero=True)
         if not 0.0 <= self.gamma <= 1.0:
@@ -110,16 +111,8 @@ class ActorCriticConfig:
         if isinstance(self.mu_penalty, bool) or not isinstance(self.mu_penalty, (int, float)) or not (
                 math.isfinite(self.mu_penalty) and self.mu_penalty >= 0):
             raise ParameterError(f"mu_penalty must be a finite number >= 0, got {self.mu_penalty!r}")
-        if self.warmup not in ("policy", "uniform"):
-            raise ParameterError(f"warmup must be 'policy' or 'uniform', got {self.warmup!r}")
-        if self.crash not in ("end", "refuse"):
-            raise ParameterError(f"crash mode must be 'end' or 'refuse', got {self.crash!r}")
-        if self.map not in ("known", "observed"):
-            raise ParameterError(f"map mode must be 'known' or 'observed', got {self.map!r}")
-        if self.start not in ("fixed", "random"):
-            raise ParameterError(f"start must be 'fixed' or 'random', got {self.start!r}")
-        if self.inputs not in ("position", "rowcol"):
-            raise ParameterError(f"inputs must be 'position' or 'rowcol', got {self.inputs!r}")
+        check_choice("warmup", self.warmup, ("policy", "uniform"))
+        check_uav_modes(self.crash, self.map, self.start, self.inputs)
         if not 0.0 < self.converge_threshold <= 1.0:
             raise ParameterError(f"converge_threshold must be in (0, 1], got {self.converge_threshold!r}")
 

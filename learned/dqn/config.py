@@ -21,6 +21,7 @@ from worldgen.world import World
 
 from learned.gridenv import INPUTS
 from learned.lockstep import EpisodeSchedule
+from learned.modes import check_choice
 
 Algo = Literal["dqn", "ddqn"]
 #: ``action-in``: the paper's 4-in/1-out Q(x, y, dx, dy); ``action-out``: the usual 2-in/8-out head.
@@ -60,12 +61,10 @@ class DQNConfig(EpisodeSchedule):
     inputs: str = "position"             # the position input: "position" [x, y] or "rowcol" (one-hot row, column)
 
     def __post_init__(self) -> None:
-        if self.algo not in ("dqn", "ddqn"):
-            raise ParameterError(f"algo must be 'dqn' or 'ddqn', got {self.algo!r}")
+        check_choice("algo", self.algo, ("dqn", "ddqn"))
         if self.inputs not in INPUTS:
             raise ParameterError(f"inputs must be one of {', '.join(INPUTS)}, got {self.inputs!r}")
-        if self.head not in ("action-in", "action-out"):
-            raise ParameterError(f"Q head must be 'action-in' or 'action-out', got {self.head!r}")
+        check_choice("Q head", self.head, ("action-in", "action-out"))
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
         if not self.hidden or min(self.hidden) < 1:
@@ -81,8 +80,7 @@ class DQNConfig(EpisodeSchedule):
             raise ParameterError(f"update_every must be a positive integer, got {self.update_every!r}")
         if int(self.target_update) < 1:
             raise ParameterError(f"target_update must be a positive integer, got {self.target_update!r}")
-        if self.loss not in ("squared", "huber"):
-            raise ParameterError(f"loss must be 'squared' or 'huber', got {self.loss!r}")
+        check_choice("loss", self.loss, ("squared", "huber"))
         if self.max_grad_norm is not None and not self.max_grad_norm > 0:
             raise ParameterError(f"max_grad_norm must be positive or None, got {self.max_grad_norm!r}")
 

@@ -40,6 +40,7 @@ from worldgen.errors import ParameterError
 
 from learned.ddpg.config import PRESETS as DDPG_PRESETS
 from learned.ddpg.config import BPTT, ActorCriticConfig, named_preset
+from learned.modes import check_choice
 
 #: Where the exploring action's noise goes: ``inside`` the squash (a sample of the policy, RSVG(0)'s),
 #: or ``after`` it (clip(tanh μ + σ ν), DDPG's way of exploring with the policy's own σ; ours).
@@ -67,8 +68,7 @@ class FRSVGConfig(ActorCriticConfig):
         v = self.entropy_coef
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
             raise ParameterError(f"entropy_coef must be a finite number >= 0, got {v!r}")
-        if self.explore_noise not in ("inside", "after"):
-            raise ParameterError(f"explore_noise must be 'inside' or 'after', got {self.explore_noise!r}")
+        check_choice("explore_noise", self.explore_noise, ("inside", "after"))
         if not isinstance(self.target_noise, bool):
             raise ParameterError(f"target_noise must be true or false, got {self.target_noise!r}")
         if not self.sigma_min > 0 or math.exp(self.log_std_min) > self.sigma_min * (1 + 1e-12):
