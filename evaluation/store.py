@@ -132,13 +132,21 @@ def git_revision() -> str | None:
 
 
 def _cpu_name() -> str:
+    """The CPU model and its widest SIMD level, e.g. ``AMD EPYC, AVX2``: MKL picks its kernels by
+    them, so learned runs from machines that differ here differ by float rounding (docs/evaluation.md)."""
+    name, flags = platform.processor(), set()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+                name = line.split(":", 1)[1].strip()
+            elif line.startswith(("flags", "Features")):
+                flags = set(line.split(":", 1)[1].split())
+                break
     except OSError:
         pass
-    return platform.processor()
+    simd = next((label for flag, label in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"),
+                                           ("sse4_2", "SSE4.2"), ("asimd", "NEON")) if flag in flags), None)
+    return f"{name}, {simd}" if simd else name
 
 
 # --------------------------------------------------------------------------------------------
@@ -374,7 +382,7 @@ class Store:
                 "stats": json.dumps(_jsonable(r.stats), sort_keys=True, allow_nan=False, default=str),
                 "trajectory": encode_trajectory(r.trajectory), "wall_s": r.wall_s, "started_at": r.started_at,
                 "finished_at": r.finished_at, "versions": json.dumps(env["versions"], sort_keys=True),
-                "git_rev": env["git_rev"], "host": env["host"],
+                "git_rev": env["git_rev"], "host": f"{env['host']} ({env['cpu']})" if env.get("cpu") else env["host"],
             }
             rows.append(tuple(_num(row[c]) for c in _RUN_COLUMNS))
             if r.curve:

@@ -54,7 +54,7 @@ def test_results_do_not_depend_on_the_executor_or_the_workers(tmp_path: Path) ->
     _same_stores(stores["local"], stores["dask2"])
     # the runs carry the environment of the worker that made them
     rows = stores["dask2"].runs()
-    assert {r["host"] for r in rows} == {socket.gethostname()} and all(r["versions"] for r in rows)
+    assert {r["host"].split(" (")[0] for r in rows} == {socket.gethostname()} and all(r["versions"] for r in rows)
 
 
 def test_a_cell_that_keeps_killing_its_worker_is_recorded_as_an_error(tmp_path: Path) -> None:

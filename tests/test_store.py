@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import socket
 import sqlite3
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from evaluation.harness import RunRecord
-from evaluation.store import OMPL_STATUS, SCHEMA_VERSION, Store, decode_trajectory, encode_trajectory
+from evaluation.store import OMPL_STATUS, SCHEMA_VERSION, Store, _cpu_name, decode_trajectory, encode_trajectory
 from worldgen.errors import FileFormatError
 
 
@@ -43,7 +44,9 @@ def test_round_trip_and_done_keys(tmp_path: Path) -> None:
         assert rows["k1"]["stats"] == {"n": 3, "f": 0.5, "inf": None, "arr": [0, 1, 2]}
         np.testing.assert_array_equal(rows["k1"]["trajectory"], [[0.5, 0.5], [1.5, 2.5]])
         assert rows["k3"]["status"] == "error" and rows["k3"]["outcome"] is None
-        assert rows["k1"]["versions"]["numpy"] == np.__version__ and rows["k1"]["host"]
+        assert rows["k1"]["versions"]["numpy"] == np.__version__
+        # where it ran, with the CPU model and SIMD level that decide MKL's float path
+        assert rows["k1"]["host"] == f"{socket.gethostname()} ({_cpu_name()})"
         c = s.curves(["k4", "k1"])
         assert list(c) == ["k4"]
         np.testing.assert_array_equal(c["k4"]["return"], [1.0, 2.0, 3.5])
