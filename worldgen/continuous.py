@@ -46,6 +46,7 @@ from numba import njit
 from shapely.geometry import Polygon, box
 
 from .errors import ParameterError, WorldError
+from .planning import Outcome, PlanResult, trajectory_length
 from .world import World
 
 __all__ = [
@@ -504,16 +505,14 @@ def start_point(world: World) -> np.ndarray:
 
 
 def checked_result(cw: ContinuousWorld, planner: str, trajectory: np.ndarray, time_s: float,
-                   stats: dict[str, Any], params: dict[str, Any], *, outcome: "Outcome | None" = None,
-                   cells: list[tuple[int, int]] | None = None) -> "PlanResult":
+                   stats: dict[str, Any], params: dict[str, Any], *, outcome: Outcome | None = None,
+                   cells: list[tuple[int, int]] | None = None) -> PlanResult:
     """Build a :class:`PlanResult`; a claimed ``reached`` must pass :func:`validate_trajectory`.
 
     A reached trajectory must also start at the start cell's centre and end at the goal cell's
     centre (to 1e-9 cells); otherwise, or when a segment collides, the outcome becomes
     ``crashed`` and ``stats["invalid_reason"]`` says why. Other outcomes are passed through.
     """
-    from .planning import Outcome, PlanResult, trajectory_length
-
     outcome = Outcome.REACHED if outcome is None else outcome
     traj = np.asarray(trajectory, dtype=float).reshape(-1, 2)
     stats = dict(stats)
