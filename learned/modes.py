@@ -6,7 +6,7 @@ calls the check here, so the accepted values and the error a user sees are the s
 """
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from worldgen.errors import ParameterError
 
@@ -17,10 +17,10 @@ MapMode = Literal["known", "observed"]
 #: and a one-hot of the column and of the row the UAV is in (W + H more inputs; the grid agents' ``rowcol``).
 InputMode = Literal["position", "rowcol"]
 
-CRASH_MODES: tuple[str, ...] = ("end", "refuse")
-START_MODES: tuple[str, ...] = ("fixed", "random")
-MAP_MODES: tuple[str, ...] = ("known", "observed")
-INPUT_MODES: tuple[str, ...] = ("position", "rowcol")
+CRASH_MODES: tuple[str, ...] = get_args(CrashMode)
+START_MODES: tuple[str, ...] = get_args(StartMode)
+MAP_MODES: tuple[str, ...] = get_args(MapMode)
+INPUT_MODES: tuple[str, ...] = get_args(InputMode)
 
 
 def check_choice(what: str, value: Any, options: tuple[str, ...], note: str = "") -> None:
