@@ -47,7 +47,7 @@ agents and shared with :mod:`learned.batched_env` and the greedy evaluation roll
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, is_dataclass
-from typing import TYPE_CHECKING, Any, Callable, Literal
+from typing import TYPE_CHECKING, Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -58,7 +58,7 @@ from worldgen.grid import MOVES
 from worldgen.planning import Outcome
 from worldgen.world import World
 
-from .modes import CrashMode, StartMode, check_crash, check_start
+from .modes import INPUT_MODES, CrashMode, InputMode, StartMode, check_choice, check_crash, check_start
 
 if TYPE_CHECKING:
     from worldgen.segmentation import Segmentation
@@ -73,8 +73,7 @@ MOVE_DXDY = np.array([(dc, dr) for dr, dc in MOVES], dtype=np.float32)
 
 #: The agent's position input: ``position`` = ``[x, y]`` centred in (−1, 1) (the paper's normalised
 #: position); ``rowcol`` = one-hot row and one-hot column (H + W inputs; see :func:`input_table`).
-Inputs = Literal["position", "rowcol"]
-INPUTS = ("position", "rowcol")
+Inputs = InputMode
 
 
 def default_step_cap(world: World) -> int:
@@ -131,8 +130,7 @@ def input_table(shape: tuple[int, int], inputs: str = "position") -> np.ndarray:
     information: a row and a column index, the position in another code."""
     if inputs == "position":
         return position_table(shape)
-    if inputs != "rowcol":
-        raise ParameterError(f"unknown inputs {inputs!r}; known: {', '.join(INPUTS)}")
+    check_choice("inputs", inputs, INPUT_MODES)
     h, w = shape
     rows, cols = np.divmod(np.arange(h * w), w)
     out = np.zeros((h * w, w + h), dtype=np.float32)

@@ -7,7 +7,7 @@ import pytest
 from learned.ddpg.config import DDPGConfig
 from learned.dqn.config import DQNConfig
 from learned.frsvg.config import FRSVGConfig
-from learned.gridenv import GridNavEnv
+from learned.gridenv import GridNavEnv, input_table
 from learned.modes import CRASH_MODES, START_MODES, check_choice, check_crash, check_start, check_uav_modes
 from learned.optimum import solve
 from learned.reach import reach_probability
@@ -76,3 +76,12 @@ def test_every_entry_point_refuses_a_bad_start_mode_alike(name_make) -> None:
     _, make = name_make
     with pytest.raises(ParameterError, match=rf"^{START_MSG.replace('(', '[(]').replace(')', '[)]')}$"):
         make(start="anywhere")
+
+
+@pytest.mark.parametrize("make", [lambda v: DQNConfig(inputs=v), lambda v: input_table((4, 5), v),
+                                  lambda v: UAVConfig(inputs=v)], ids=["DQN config", "grid input table", "UAV config"])
+def test_every_entry_point_refuses_an_unknown_position_input_alike(make) -> None:
+    """The grid and continuous agents share one set of position inputs and one error for a bad one."""
+    with pytest.raises(ParameterError, match=r"^inputs must be 'position' or 'rowcol', got 'xy'$"):
+        make("xy")
+    assert make("rowcol") is not None

@@ -14,14 +14,13 @@ settings are :class:`learned.lockstep.EpisodeSchedule`'s; named sets of them in 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
-from learned.gridenv import INPUTS
 from learned.lockstep import EpisodeSchedule
-from learned.modes import check_choice
+from learned.modes import INPUT_MODES, check_choice
 
 Algo = Literal["dqn", "ddqn"]
 #: ``action-in``: the paper's 4-in/1-out Q(x, y, dx, dy); ``action-out``: the usual 2-in/8-out head.
@@ -61,10 +60,9 @@ class DQNConfig(EpisodeSchedule):
     inputs: str = "position"             # the position input: "position" [x, y] or "rowcol" (one-hot row, column)
 
     def __post_init__(self) -> None:
-        check_choice("algo", self.algo, ("dqn", "ddqn"))
-        if self.inputs not in INPUTS:
-            raise ParameterError(f"inputs must be one of {', '.join(INPUTS)}, got {self.inputs!r}")
-        check_choice("Q head", self.head, ("action-in", "action-out"))
+        check_choice("algo", self.algo, get_args(Algo))
+        check_choice("inputs", self.inputs, INPUT_MODES)
+        check_choice("Q head", self.head, get_args(Head))
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "adam_betas", tuple(float(b) for b in self.adam_betas))
         if not self.hidden or min(self.hidden) < 1:
