@@ -87,6 +87,29 @@ def exact_columns(spec: str, reward: RewardConfig, crash: str = "end", step_cap:
 
 #: A control "reaches" when at least this share of its agents reached the goal greedily.
 CONTROL_REACHES = 0.5
+#: Below that share, a row still shows that its setting learns when it reached significantly more
+#: often than the failing control: one-sided Fisher exact test, p below this.
+BEATS_CONTROL_P = 0.05
+
+
+def beats_control(reached: int, n: int, control: tuple[int, int] | None) -> float | None:
+    """The one-sided Fisher exact p that a row with ``reached`` of ``n`` reached more often than
+    ``control`` (reached, runs), or None without a control."""
+    if control is None or not control[1] or not n:
+        return None
+    from scipy.stats import fisher_exact
+
+    table = [[reached, n - reached], [control[0], control[1] - control[0]]]
+    return float(fisher_exact(table, alternative="greater").pvalue)
+
+
+def shows_learning(reached: int, n: int, control: tuple[int, int] | None) -> bool:
+    """Whether a row's reached count shows that its setting learns: at least ``CONTROL_REACHES`` of
+    its agents reached, or significantly more than its (failing) traditional control's did."""
+    if n and reached >= CONTROL_REACHES * n:
+        return True
+    p = beats_control(reached, n, control)
+    return p is not None and p < BEATS_CONTROL_P
 
 
 @dataclass(frozen=True)
@@ -188,9 +211,12 @@ def no_rs_sibling(entry: Any, settings: dict[str, RowSettings | None], entries: 
 
 
 def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, episodes: int,
-                 control: tuple[int, int] | None, reached: int, trapped: int, control_pending: bool = False) -> str:
+                 control: tuple[int, int] | None, reached: int, trapped: int, control_pending: bool = False,
+                 control_learns: bool | None = None) -> str:
     """The one-line reading of a learned row (:func:`evidence_section` gives the rules); ``p`` is
-    None for a continuous agent, whose exploration the grid's ε = 1 walk does not describe."""
+    None for a continuous agent, whose exploration the grid's ε = 1 walk does not describe.
+    ``control_learns``: whether ``control`` shows that the setting learns (default: it reached at
+    least ``CONTROL_REACHES`` of the time; True for a no-RS row that beat the traditional control)."""
     if optimum is not Outcome.REACHED:
         return f"trap made by the reward: its exact optimum is {optimum.value}"
     never = found == 0 if found is not None else p is not None and p * episodes < 0.05
@@ -199,11 +225,16 @@ def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, e
             return "exploration: the goal was never found in training"
         return (f"exploration: the goal was never found in training (ε = 1 finds it once in {1 / p:.2g} episodes)"
                 if p > 0 else "exploration: the goal cannot be found (probability 0)")
-    if control is not None and control[1] and control[0] < CONTROL_REACHES * control[1]:
+    if control_learns is None and control is not None and control[1]:
+        control_learns = control[0] >= CONTROL_REACHES * control[1]
+    if control is not None and control[1] and not control_learns:
+        head = f"control fails ({control[0]}/{control[1]} reached)"
         if reached >= CONTROL_REACHES * n:
-            return (f"control fails ({control[0]}/{control[1]} reached) but this reward learns: {reached}/{n} "
-                    f"reached, {trapped}/{n} trapped")
-        return f"control fails ({control[0]}/{control[1]} reached): the setting does not learn, whatever the reward"
+            return f"{head} but this reward learns: {reached}/{n} reached, {trapped}/{n} trapped"
+        if shows_learning(reached, n, control):
+            return (f"{head} but this reward learns: {reached}/{n} reached (more than the control, one-sided "
+                    f"Fisher p = {beats_control(reached, n, control):.1g}), {trapped}/{n} trapped")
+        return f"{head}: the setting does not learn, whatever the reward"
     tail = "" if control is not None else (" (its positive control is not run yet)" if control_pending
                                            else " (no positive control in this experiment)")
     if trapped:
@@ -262,10 +293,11 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
                 else:
                     ctrl_s = "not run yet"
             ref = no_rs_sibling(e, settings, agents)
+            control_learns = None
             if ref is not None and ref is not e and (control is None or control[0] < CONTROL_REACHES * control[1]):
                 got = reached_of(ref.label, w)
-                if got is not None and got[0] >= CONTROL_REACHES * got[1]:
-                    control, ctrl_s = got, f"{got[0]}/{got[1]} (no-RS row)"
+                if got is not None and shows_learning(got[0], got[1], control):
+                    control, ctrl_s, control_learns = got, f"{got[0]}/{got[1]} (no-RS row)", True
             cols = exact_columns(w, s.reward, s.crash, s.step_cap, s.start, reach=not s.continuous)
             counts = store.success_counts(r["run_key"] for r in rs)
             found = sum(1 for r in rs if counts.get(r["run_key"], (0, 0))[0] > 0) if counts else None
@@ -277,7 +309,7 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
             fin = final_weights_reached(store, rs)
             fin_s = "—" if fin is None else f"{fin[0]}/{fin[1]}"
             line = reading_line(cols.outcome, found, n, p, s.episodes, control, reached, trapped,
-                                control_pending=ctrl is not None)
+                                control_pending=ctrl is not None, control_learns=control_learns)
             if s.keep == "best" and fin is not None and fin[0] < fin[1]:
                 line += f"; by the final weights {fin[1] - fin[0]}/{fin[1]} do not reach"
             L.append(f"| {e.label} | {w} | {reached}/{n} | {trapped}/{n} | {s.keep} | {fin_s} | {ctrl_s} | {opt_s} | "
@@ -287,9 +319,10 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
              f"*exploration* when no agent ever ended a training episode at the goal (without stored curves: when "
              f"the ε = 1 walk would find it fewer than 0.05 times over the row's episodes); *control fails* when "
              f"fewer than {100 * CONTROL_REACHES:.0f} % of the control's agents reached (*but this reward learns* when "
-             f"the row itself reaches that often); otherwise *learning* (trapped agents although the optimum "
+             f"the row itself reaches that often, or significantly more often than the control: one-sided Fisher "
+             f"exact test, p < {BEATS_CONTROL_P:g}); otherwise *learning* (trapped agents although the optimum "
              f"reaches and the goal was found) or *learns*. Where the traditional control fails but the same "
-             f"learner's cumulative row without RS reaches ({100 * CONTROL_REACHES:.0f} % or more), that row is the "
+             f"learner's cumulative row without RS learns by that rule, that row is the "
              f"RS rows' control (marked *no-RS row*): a learner shown to learn at these settings, so their trap "
              f"rates compare RS against none rather than measure a setting that does not learn.")
     L.append("")

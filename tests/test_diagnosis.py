@@ -42,6 +42,14 @@ def test_reading_rules_in_order():
     assert reading_line(R, 10, 10, 0.02, 300, (2, 10), 0, 10).startswith("control fails")
     assert reading_line(R, 10, 10, 0.02, 300, (0, 10), 6, 4) == \
         "control fails (0/10 reached) but this reward learns: 6/10 reached, 4/10 trapped"
+    # below half but far above a failing control (DDPG on env1: 46/100 against the control's 1/100)
+    assert reading_line(R, 100, 100, None, 1000, (1, 100), 46, 47) == \
+        "control fails (1/100 reached) but this reward learns: 46/100 reached (more than the control, " \
+        "one-sided Fisher p = 5e-16), 47/100 trapped"
+    assert reading_line(R, 10, 10, 0.02, 300, (1, 10), 3, 7).endswith("the setting does not learn, whatever the reward")
+    # a no-RS row that learned is the RS rows' control even below half
+    assert reading_line(R, 100, 100, None, 1000, (46, 100), 43, 46, control_learns=True) == \
+        "learning: the optimum reaches and the goal is found, yet 46/100 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 3, 7) == \
         "learning: the optimum reaches and the goal is found, yet 7/10 trapped"
     assert reading_line(R, 10, 10, 0.02, 300, (8, 10), 10, 0) == "learns: 10/10 reached"
