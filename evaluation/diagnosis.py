@@ -231,9 +231,10 @@ def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, e
         head = f"control fails ({control[0]}/{control[1]} reached)"
         if reached >= CONTROL_REACHES * n:
             return f"{head} but this reward learns: {reached}/{n} reached, {trapped}/{n} trapped"
-        if shows_learning(reached, n, control):
+        beat = beats_control(reached, n, control)
+        if beat is not None and beat < BEATS_CONTROL_P:
             return (f"{head} but this reward learns: {reached}/{n} reached (more than the control, one-sided "
-                    f"Fisher p = {beats_control(reached, n, control):.1g}), {trapped}/{n} trapped")
+                    f"Fisher p = {beat:.1g}), {trapped}/{n} trapped")
         return f"{head}: the setting does not learn, whatever the reward"
     tail = "" if control is not None else (" (its positive control is not run yet)" if control_pending
                                            else " (no positive control in this experiment)")

@@ -71,10 +71,6 @@ MOVE_ARRAY = np.array(MOVES, dtype=np.int64)
 #: of the paper's 4-in/1-out Q network (diagonals are (±1, ±1), not normalised).
 MOVE_DXDY = np.array([(dc, dr) for dr, dc in MOVES], dtype=np.float32)
 
-#: The agent's position input: ``position`` = ``[x, y]`` centred in (−1, 1) (the paper's normalised
-#: position); ``rowcol`` = one-hot row and one-hot column (H + W inputs; see :func:`input_table`).
-Inputs = InputMode
-
 
 def default_step_cap(world: World) -> int:
     """Default episode step cap: 2 × (H + W).
@@ -406,7 +402,7 @@ class GridNavEnv(gym.Env):
 
     def __init__(self, world: World | str, reward_config: Any = None, reward: Any = None,
                  step_cap: Any = None, crash: CrashMode = "end", start: StartMode = "fixed",
-                 start_seed: int = 0, inputs: Inputs = "position") -> None:
+                 start_seed: int = 0, inputs: InputMode = "position") -> None:
         if isinstance(world, str):
             from worldgen.registry import load_world
 
