@@ -92,6 +92,11 @@ CONTROL_REACHES = 0.5
 BEATS_CONTROL_P = 0.05
 
 
+def reaches(reached: int, n: int) -> bool:
+    """Whether ``reached`` of ``n`` agents is "reaches" in the readings: at least ``CONTROL_REACHES``."""
+    return n > 0 and reached >= CONTROL_REACHES * n
+
+
 def beats_control(reached: int, n: int, control: tuple[int, int] | None) -> float | None:
     """The one-sided Fisher exact p that a row with ``reached`` of ``n`` reached more often than
     ``control`` (reached, runs), or None without a control."""
@@ -106,7 +111,7 @@ def beats_control(reached: int, n: int, control: tuple[int, int] | None) -> floa
 def shows_learning(reached: int, n: int, control: tuple[int, int] | None) -> bool:
     """Whether a row's reached count shows that its setting learns: at least ``CONTROL_REACHES`` of
     its agents reached, or significantly more than its (failing) traditional control's did."""
-    if n and reached >= CONTROL_REACHES * n:
+    if reaches(reached, n):
         return True
     p = beats_control(reached, n, control)
     return p is not None and p < BEATS_CONTROL_P
@@ -226,10 +231,10 @@ def reading_line(optimum: Outcome, found: int | None, n: int, p: float | None, e
         return (f"exploration: the goal was never found in training (ε = 1 finds it once in {1 / p:.2g} episodes)"
                 if p > 0 else "exploration: the goal cannot be found (probability 0)")
     if control_learns is None and control is not None and control[1]:
-        control_learns = control[0] >= CONTROL_REACHES * control[1]
+        control_learns = reaches(*control)
     if control is not None and control[1] and not control_learns:
         head = f"control fails ({control[0]}/{control[1]} reached)"
-        if reached >= CONTROL_REACHES * n:
+        if reaches(reached, n):
             return f"{head} but this reward learns: {reached}/{n} reached, {trapped}/{n} trapped"
         beat = beats_control(reached, n, control)
         if beat is not None and beat < BEATS_CONTROL_P:
@@ -295,7 +300,7 @@ def evidence_section(L: list[str], store: Any, agents: list[Any], worlds: list[s
                     ctrl_s = "not run yet"
             ref = no_rs_sibling(e, settings, agents)
             control_learns = None
-            if ref is not None and ref is not e and (control is None or control[0] < CONTROL_REACHES * control[1]):
+            if ref is not None and ref is not e and (control is None or not reaches(*control)):
                 got = reached_of(ref.label, w)
                 if got is not None and shows_learning(got[0], got[1], control):
                     control, ctrl_s, control_learns = got, f"{got[0]}/{got[1]} (no-RS row)", True

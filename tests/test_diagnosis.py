@@ -9,8 +9,8 @@ import pytest
 import eval_plugin
 import numpy as np
 
-from evaluation.diagnosis import (control_of, exact_columns, final_weights_reached, no_rs_sibling, reading_line,
-                                  row_settings, training_rule_episodes)
+from evaluation.diagnosis import (control_of, exact_columns, final_weights_reached, no_rs_sibling, reaches,
+                                  reading_line, row_settings, shows_learning, training_rule_episodes)
 from evaluation.experiment import parse_experiment, validate
 from evaluation.report import write_report
 from evaluation.runner import run_experiment
@@ -30,6 +30,14 @@ def test_exact_columns_rescored_by_the_harness():
     bare = exact_columns("fig13", RewardConfig(model="cumulative", reading="potential"), "refuse", "HW", "random",
                          reach=False)
     assert bare.reach is None and bare.to_json()["reach"] is None and bare.optimum.moves == 32
+
+
+def test_reaches_is_half_or_more_and_learning_also_counts_beating_a_failing_control():
+    assert reaches(50, 100) and not reaches(49, 100) and not reaches(0, 0)
+    assert shows_learning(50, 100, None) and not shows_learning(49, 100, None)
+    assert shows_learning(46, 100, (1, 100))        # one-sided Fisher p = 5e-16
+    assert not shows_learning(3, 10, (1, 10))       # p = 0.29
+    assert not shows_learning(0, 0, (1, 10))
 
 
 def test_reading_rules_in_order():
