@@ -618,6 +618,16 @@ def _errors(L: list[str], rows: dict[str, dict[str, Any]]) -> None:
     L.append("")
 
 
+def _most_common(counts: Counter[str], fmt: str, what: str, k: int = 5) -> str:
+    """The ``k`` most frequent of ``counts`` with their run counts, and how many more there are."""
+    top = counts.most_common(k)
+    text = ", ".join(f"{fmt.format(v)} ({n} runs)" for v, n in top)
+    rest = len(counts) - len(top)
+    if rest:
+        text += f" and {rest} more {what} ({sum(counts.values()) - sum(n for _, n in top)} runs)"
+    return text
+
+
 def _config_env(L: list[str], exp: Any, rows: dict[str, dict[str, Any]]) -> None:
     L.append("## Experiment config")
     L.append("")
@@ -638,10 +648,10 @@ def _config_env(L: list[str], exp: Any, rows: dict[str, dict[str, Any]]) -> None
                  (f" (and {len(vers) - 1} other version sets)" if len(vers) > 1 else "") + ".")
     if revs:
         L.append("")
-        L.append("Git revision(s): " + ", ".join(f"`{r}` ({n} runs)" for r, n in revs.most_common(5)) + ".")
+        L.append("Git revision(s): " + _most_common(revs, "`{}`", "revisions") + ".")
     if hosts:
         L.append("")
-        L.append("Host(s): " + ", ".join(f"{h} ({n} runs)" for h, n in hosts.most_common(5)) + ".")
+        L.append("Host(s): " + _most_common(hosts, "{}", "hosts") + ".")
     L.append("")
     L.append(f"Report generated on {env['host']}: {env['cores']} cores ({env['cpu']}), {env['platform']}.")
 

@@ -9,7 +9,7 @@ import numpy as np
 import eval_plugin
 from evaluation.experiment import parse_experiment, validate
 from evaluation.harness import WorldContext, first_collision, recheck, stall_index, world_context
-from evaluation.report import write_report
+from evaluation.report import _most_common, write_report
 from evaluation.runner import run_experiment
 from evaluation.store import Store
 from worldgen.planning import Outcome, PlanResult, cells_to_trajectory
@@ -215,3 +215,12 @@ def test_report_of_several_stores_equals_the_report_of_their_merge(tmp_path: Pat
     assert main(["report", *both, "--db", str(tmp_path / "nope.db"), "--config", str(tmp_path / "rep.toml"),
                  "-o", str(tmp_path / "x.md")]) == 2
     assert not (tmp_path / "x.md").exists()
+
+
+def test_provenance_lists_say_how_many_they_leave_out():
+    from collections import Counter
+
+    revs = Counter({f"r{i}": 10 - i for i in range(7)})
+    assert _most_common(revs, "`{}`", "revisions", k=5) == \
+        "`r0` (10 runs), `r1` (9 runs), `r2` (8 runs), `r3` (7 runs), `r4` (6 runs) and 2 more revisions (9 runs)"
+    assert _most_common(Counter({"vm": 3}), "{}", "hosts") == "vm (3 runs)"
