@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -218,8 +219,6 @@ def test_report_of_several_stores_equals_the_report_of_their_merge(tmp_path: Pat
 
 
 def test_provenance_lists_say_how_many_they_leave_out():
-    from collections import Counter
-
     revs = Counter({f"r{i}": 10 - i for i in range(7)})
     assert _most_common(revs, "`{}`", "revisions", k=5) == \
         "`r0` (10 runs), `r1` (9 runs), `r2` (8 runs), `r3` (7 runs), `r4` (6 runs) and 2 more revisions (9 runs)"
