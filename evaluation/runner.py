@@ -75,6 +75,15 @@ def pending_work(exp: Experiment, store: Store) -> tuple[list[tuple[Cell, tuple[
     return work, skipped
 
 
+def pending_by_title(work: list[tuple[Cell, tuple[int, ...]]]) -> dict[str, tuple[int, int]]:
+    """What :func:`pending_work` left, per entry and world in the experiment's order: (units, runs)."""
+    out: dict[str, tuple[int, int]] = {}
+    for cell, seeds in work:
+        units, runs = out.get(cell.title, (0, 0))
+        out[cell.title] = (units + 1, runs + len(seeds))
+    return out
+
+
 def cell_line(n: int, total: int, title: str, recs: list[harness.RunRecord], elapsed_s: float) -> str:
     """One plain line per stored cell, for a run whose progress goes to a file (a background run's log,
     where the live bar does not draw): when, how far, which cell, and its outcomes."""

@@ -8,13 +8,14 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import eval_plugin  # noqa: F401
 from evaluation.experiment import parse_experiment, validate
-from evaluation.runner import pending_work, run_experiment
+from evaluation.runner import pending_by_title, pending_work, run_experiment
 from evaluation.store import Store
 
 from subproc import default_sigint
@@ -93,6 +94,12 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path: Path) -> None:
     assert again.skipped_runs == len(rows) - 2 and again.error_runs == 2 and again.done_runs == 0
 
 
+def test_pending_units_of_one_entry_and_world_are_listed_together() -> None:
+    cell = lambda title: SimpleNamespace(title=title)  # noqa: E731 - pending_by_title reads only the title
+    work = [(cell("DDQN on env1"), (1, 2, 3)), (cell("A* on env1"), (0,)), (cell("DDQN on env1"), (4, 5))]
+    assert list(pending_by_title(work).items()) == [("DDQN on env1", (2, 5)), ("A* on env1", (1, 1))]
+
+
 def test_a_partly_stored_learned_cell_is_retrained_whole(tmp_path: Path) -> None:
     store = Store(tmp_path / "s.db")
     exp = validate(parse_experiment(EXP, "e"))
@@ -103,6 +110,10 @@ def test_a_partly_stored_learned_cell_is_retrained_whole(tmp_path: Path) -> None
     work, skipped = pending_work(exp, store)
     learned = [(c.title, s) for c, s in work if c.entry.kind == "agent"]
     assert learned == [(toy.title, toy.seeds)]
+    by_title = pending_by_title(work)                      # what `trapbench run --check` lists
+    assert by_title[toy.title] == (1, len(toy.seeds))
+    assert sum(r for _, r in by_title.values()) == sum(len(s) for _, s in work)
+    assert sum(u for u, _ in by_title.values()) == len(work)
     assert skipped == exp.n_runs() - 2 - len(toy.seeds)   # the error rows of boom are pending too
     # the retrained batch reproduces the stored agents (same batch, same seeds)
     before = {k: v for k, v in _rows(store).items() if k in {toy.run_key(s) for s in toy.seeds}}

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report", "-o", default=None, metavar="PATH",
                    help=f"where to write the report (default {OUTPUT_DIR}/NAME.md)")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
-    p.add_argument("--check", action="store_true", help="only validate the experiment and say what would run")
+    p.add_argument("--check", action="store_true", help="only validate the experiment and list what is left to run (runs and units per entry and world)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     p.add_argument("--replace", action="store_true",
                    help="run even when the store holds a different experiment of the same name (replaces its definition)")
@@ -49,7 +49,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..executors import terminate_as_interrupt
     from ..experiment import check_replaces, load_experiment, validate
     from ..learned_types import Checkpointing
-    from ..runner import pending_work, run_experiment
+    from ..runner import pending_by_title, pending_work, run_experiment
     from ..store import Store
 
     if args.jobs is not None and args.jobs < 1:
@@ -71,9 +71,11 @@ def _run(args: argparse.Namespace) -> int:
         check_replaces(exp, store.experiment(exp.name), args.replace)
         if args.check:
             work, skipped = pending_work(exp, store)
-            console.print(f"{exp.name}: {exp.n_runs()} runs in {len(exp.cells())} cells over "
+            console.print(f"{exp.name}: {exp.n_runs()} runs in {len(exp.cells())} units over "
                           f"{len(exp.all_worlds())} worlds; {skipped} already stored, "
-                          f"{sum(len(s) for _, s in work)} to run in {len(work)} cells", highlight=False)
+                          f"{sum(len(s) for _, s in work)} to run in {len(work)} units", highlight=False)
+            for title, (units, runs) in pending_by_title(work).items():
+                console.print(f"  {title}: {runs} runs in {units} unit{'s' if units > 1 else ''}", highlight=False)
             return 0
         with terminate_as_interrupt():
             summary = run_experiment(exp, store, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
