@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     ftable.add_row("scipy csgraph.dijkstra: search", f"{t_search:.3f}")
     console.print(ftable)
     med_f = float(np.median(field_times))
-    console.print(f"field target <= 1 s: " + ("[green]met[/]" if med_f <= 1.0 else "[yellow]not met on this run[/]")
+    console.print("field target <= 1 s: " + ("[green]met[/]" if med_f <= 1.0 else "[yellow]not met on this run[/]")
                   + f"; speed-up over scipy search alone {t_search / med_f:.1f}x")
     if same_inf and max_diff <= 1e-9:
         console.print(f"[green]correct:[/] field equals scipy's (max abs difference {max_diff:.2e}, same unreachable cells)")

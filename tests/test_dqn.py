@@ -285,9 +285,6 @@ def value_iteration(world: World, reward, gamma: float, iters: int = 400) -> np.
 
 def optimal_steps(q_star: np.ndarray, world: World) -> int:
     """Steps of the VI-optimal route from the start (traditional reward: V* = γ^(k-1) R_reach)."""
-    from learned.gridenv import GridDynamics
-
-    dyn = GridDynamics.from_world(world)
     roll = greedy_policy_rollout(world, lambda f: q_star[f].argmax(-1))
     assert roll.outcomes == [Outcome.REACHED]
     return len(roll.paths[0]) - 1

@@ -157,8 +157,6 @@ def test_endpoint_markers_are_never_clipped() -> None:
 
 
 def test_legend_names_start_and_goal() -> None:
-    import numpy as np
-
     from worldgen.render import render_world
     from worldgen.generators import fig13
 

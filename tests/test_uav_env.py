@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from learned.rewards import RewardConfig
-from learned.uavenv import ENV_ID, UAVConfig, UAVCore, UAVNavEnv
+from learned.uavenv import ENV_ID, UAVCore, UAVNavEnv
 from worldgen.errors import ParameterError
 from worldgen.world import World
 
