@@ -11,6 +11,12 @@ a measurement of the wall time of one 100-agent cell to the default episode budg
 ``--ftz`` also trains M agents for ``--age`` lockstep steps (long enough for dead ReLU units to
 leave Adam moments at denormals) and then times the Adam step without and with denormals flushed
 to zero (the trainer's setting, learned/dqn/numerics.py).
+
+``--lookup`` times the competent setting's DDQN (one-hot row-and-column input, 2-in/8-out head,
+an update every 4 steps) on ``--world`` with M = ``--agents``, with the first layer as a dense
+matrix product and as the row lookup the trainer uses (learned/dqn/nets.py, ``InputTable``),
+alternating, ``--steps`` lockstep steps each, and checks that both end with the same weights bit
+for bit.
 """
 from __future__ import annotations
 
@@ -40,8 +46,14 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="also train one full cell to the default episode budget")
     ap.add_argument("--ftz", action="store_true", help="also compare flush-to-zero on and off on an aged trainer")
     ap.add_argument("--age", type=int, default=3000, help="lockstep steps before the --ftz comparison")
+    ap.add_argument("--lookup", action="store_true",
+                    help="only compare the dense first layer with the row lookup (competent DDQN, rowcol input)")
     a = ap.parse_args()
     world = load_world(a.world)
+    if a.lookup:
+        torch.set_num_threads(a.threads)
+        lookup_comparison(world, a.agents, a.steps)
+        return
     rc = RewardConfig(model="cumulative", rs="hard")
     cores = os.cpu_count() or 1
     cfg = DQNConfig(head="action-out").resolved(world)
@@ -92,6 +104,38 @@ def main() -> None:
         print(f"full cell: {time.perf_counter() - t0:.0f} s wall, {full.env_steps} lockstep steps, "
               f"outcomes {full.outcome_counts()}, peak RSS "
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GiB")
+
+
+def lookup_comparison(world, agents: int, steps: int, rounds: int = 2) -> None:
+    """ms per lockstep step of the competent DDQN with the dense first layer and with the row lookup."""
+    import learned.dqn.nets as nets
+    from learned.settings import NAMED_SETTINGS
+
+    comp = NAMED_SETTINGS["competent"]
+    cfg = DQNConfig(algo="ddqn", **{k: v for k, v in comp.items() if k not in ("reading", "goal_phi")})
+    rc = RewardConfig(model="cumulative", reading="potential", goal_phi="map", gamma=cfg.gamma)
+    lookup = nets.hot_columns
+    times: dict[str, list[float]] = {"dense": [], "lookup": []}
+    weights: dict[str, list[torch.Tensor]] = {}
+    print(f"world {world.name} {world.shape}, DDQN competent, M = {agents}, {steps} lockstep steps per timing, "
+          f"load average {os.getloadavg()[0]:.1f} (timings are noisy)")
+    try:
+        for _ in range(rounds):
+            for name in ("dense", "lookup"):
+                nets.hot_columns = lookup if name == "lookup" else (lambda table: None)
+                tr = BatchedDQNTrainer(world, cfg, agent_seeds(0, agents), reward_config=rc)
+                tr.run(max_env_steps=cfg.resolved(world).learning_starts + 20)
+                t0 = time.perf_counter()
+                tr.run(max_env_steps=steps)
+                times[name].append(1000 * (time.perf_counter() - t0) / steps)
+                weights[name] = [p.detach().clone() for p in tr.online]
+    finally:
+        nets.hot_columns = lookup
+    same = all(torch.equal(a.view(torch.int32), b.view(torch.int32)) for a, b in zip(weights["dense"], weights["lookup"]))
+    d, k = min(times["dense"]), min(times["lookup"])
+    print(f"dense first layer: {', '.join(f'{t:.2f}' for t in times['dense'])} ms per step; row lookup: "
+          f"{', '.join(f'{t:.2f}' for t in times['lookup'])} ms per step; best of each: {d:.2f} vs {k:.2f} "
+          f"({100 * (1 - k / d):.0f}% less); weights bit-identical: {same}")
 
 
 def ftz_comparison(world, rc: RewardConfig, agents: int, age: int) -> None:

@@ -399,3 +399,78 @@ def test_agent_in_batch_equals_agent_alone():
     assert batch.outcome_counts() == {"reached": sum(o is Outcome.REACHED for o in batch.rollout.outcomes),
                                       "trapped": sum(o is Outcome.TRAPPED for o in batch.rollout.outcomes),
                                       "crashed": sum(o is Outcome.CRASHED for o in batch.rollout.outcomes)}
+
+
+def _bits(t: torch.Tensor) -> np.ndarray:
+    return t.contiguous().numpy().view(np.int32)
+
+
+def test_hot_columns_of_rowcol_and_of_other_tables():
+    """The one-hot row-and-column table is read as its ones' columns; no other table is."""
+    from learned.dqn.nets import hot_columns
+    from learned.gridenv import input_table
+
+    cols = hot_columns(input_table((3, 4), "rowcol")).numpy()
+    assert cols.tolist()[5] == [1, 4 + 1]          # cell 5 = row 1, column 1: column block, then row block
+    assert hot_columns(input_table((3, 4), "position")) is None
+    overlapping = np.zeros((2, 3), np.float32)
+    overlapping[0, [0, 1]] = overlapping[1, [1, 2]] = 1.0   # column 1 holds a second one and a first one
+    assert hot_columns(overlapping) is None
+    assert hot_columns(np.array([[1, 0], [1, 1]], np.float32)) is None   # one one, then two
+
+
+@pytest.mark.parametrize("shape", [(20, 20), (26, 26), (7, 13)])
+def test_hot_first_layer_equals_the_matrix_product_bit_for_bit(shape):
+    """The row lookup gives the dense product's exact bits, forward and for the weight gradient."""
+    from learned.dqn.nets import HotInput, first_layer, first_layer_grad, hot_columns
+    from learned.gridenv import input_table
+
+    table = torch.from_numpy(input_table(shape, "rowcol"))
+    cols = hot_columns(table.numpy())
+    g = torch.Generator().manual_seed(3)
+    m, k, d = 5, 37, table.shape[1]
+    states = torch.randint(0, table.shape[0], (m, k), generator=g)
+    w, b = torch.randn(m, d, 128, generator=g), torch.randn(m, 1, 128, generator=g)
+    hot, dense = HotInput(cols[states], d), table[states]
+    np.testing.assert_array_equal(_bits(first_layer(w, b, hot)), _bits(torch.baddbmm(b, dense, w)))
+    grad = torch.randn(m, k, 128, generator=g)
+    np.testing.assert_array_equal(_bits(first_layer_grad(hot, grad)), _bits(torch.bmm(dense.transpose(1, 2), grad)))
+
+
+def test_one_forward_over_s_and_s2_gives_the_same_td_gradient():
+    """Double DQN's forward pass over s and s' at once: the TD loss and gradients of two passes."""
+    from learned.dqn.nets import forward, td_grads
+
+    g = torch.Generator().manual_seed(5)
+    params = [torch.randn(4, 6, 32, generator=g), torch.randn(4, 1, 32, generator=g),
+              torch.randn(4, 32, 32, generator=g), torch.randn(4, 1, 32, generator=g),
+              torch.randn(4, 32, 8, generator=g), torch.randn(4, 1, 8, generator=g)]
+    x, x2 = torch.randn(4, 9, 6, generator=g), torch.randn(4, 9, 6, generator=g)
+    actions, y = torch.randint(0, 8, (4, 9), generator=g), torch.randn(4, 9, generator=g)
+    loss, grads = td_grads(params, "action-out", x, actions, y)
+    loss2, grads2 = td_grads(params, "action-out", x, actions, y, fwd=forward(params, torch.cat([x, x2], 1)))
+    np.testing.assert_array_equal(_bits(loss), _bits(loss2))
+    for a, b in zip(grads, grads2):
+        np.testing.assert_array_equal(_bits(a), _bits(b))
+
+
+def test_trainer_with_the_row_lookup_equals_the_dense_input(monkeypatch):
+    """A whole DDQN run on the one-hot input: same weights, returns and losses, bit for bit, as with
+    the dense first layer (the stored runs' numbers do not depend on the fast path)."""
+    import learned.dqn.nets as nets
+
+    w = small_world()
+    cfg = DQNConfig(algo="ddqn", head="action-out", inputs="rowcol", hidden=(16, 16), episodes=12, crash="refuse",
+                    step_cap="HW", update_every=2, eval_every=4, keep="best", converge_on="greedy")
+    fast = BatchedDQNTrainer(w, cfg, [3, 4, 5], reward=TableReward(w))
+    assert fast.net_inputs.cols is not None
+    res_fast = fast.run()
+    monkeypatch.setattr(nets, "hot_columns", lambda table: None)
+    dense = BatchedDQNTrainer(w, cfg, [3, 4, 5], reward=TableReward(w))
+    assert dense.net_inputs.cols is None
+    res_dense = dense.run()
+    assert res_fast.losses.size > 0
+    np.testing.assert_array_equal(res_fast.returns, res_dense.returns)
+    np.testing.assert_array_equal(res_fast.losses, res_dense.losses)
+    for a, b in zip(res_fast.params, res_dense.params):
+        np.testing.assert_array_equal(_bits(a), _bits(b))

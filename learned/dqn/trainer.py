@@ -48,7 +48,8 @@ from learned.rng import EXPLORE, SAMPLE, AgentStreams, init_seed
 
 from .config import DQNConfig
 from .numerics import flush_denormals
-from .nets import Params, head_input, init_agent_params, layer_sizes, make_optimizer, q_all, stack_params, td_grads
+from .nets import (InputTable, Params, forward, head_input, init_agent_params, layer_sizes, make_optimizer, q_all,
+                   stack_params, td_grads)
 from .replay import StackedReplay
 
 
@@ -59,10 +60,11 @@ TARGET_TABLE_BYTES = 256 * 2**20
 def greedy_policy(params: Params, head: str, obs_table: torch.Tensor) -> Callable[[np.ndarray], np.ndarray]:
     """The stacked agents' greedy policy on state ids: (M,) states -> (M,) actions (``obs_table``
     is the observation of each state id, :meth:`GridDynamics.observations`)."""
+    inputs = InputTable(obs_table, head)
 
     def act(states: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            q = q_all(params, head, obs_table[torch.from_numpy(np.asarray(states, dtype=np.int64))][:, None, :])
+            q = q_all(params, head, inputs(torch.from_numpy(np.asarray(states, dtype=np.int64))[:, None]))
         return q[:, 0, :].argmax(-1).numpy()
 
     return act
@@ -121,6 +123,15 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
             self._fresh = np.zeros(dyn.num_states, dtype=bool)
         self._refresh_target()
 
+    @property
+    def net_inputs(self) -> InputTable:
+        """The network input of every state id (made on first use: trainers pickled before it
+        existed resume with it)."""
+        table = self.__dict__.get("_net_inputs")
+        if table is None:
+            table = self._net_inputs = InputTable(self.obs, self.cfg.head)
+        return table
+
     def _refresh_target(self) -> None:
         with torch.no_grad():
             for t, p in zip(self.target, self.online):
@@ -128,9 +139,9 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
             if self._fresh is not None:
                 self._fresh[:] = False
             elif self.use_table:
-                self.target_q = q_all(self.target, self.cfg.head, self.obs.expand(self.m, -1, -1))
+                self.target_q = q_all(self.target, self.cfg.head, self.net_inputs.every_state(self.m))
 
-    def _target_values(self, s2: np.ndarray, obs_s2: torch.Tensor) -> torch.Tensor:
+    def _target_values(self, s2: np.ndarray) -> torch.Tensor:
         """Q⁻(s', ·) for the mini-batch: (M, B, 8)."""
         if self.target_q is not None:
             idx = s2.astype(np.int64)
@@ -138,28 +149,35 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
                 need = np.unique(idx[~self._fresh[idx]])
                 if need.size:
                     rows = torch.from_numpy(need)
-                    self.target_q[:, rows] = q_all(self.target, self.cfg.head, self.obs[rows].expand(self.m, -1, -1))
+                    self.target_q[:, rows] = q_all(self.target, self.cfg.head, self.net_inputs(rows.expand(self.m, -1)))
                     self._fresh[need] = True
             t = torch.from_numpy(idx)
             return self.target_q.gather(1, t[:, :, None].expand(-1, -1, 8))
-        return q_all(self.target, self.cfg.head, obs_s2)
+        return q_all(self.target, self.cfg.head, self.net_inputs(torch.from_numpy(s2.astype(np.int64))))
 
     def _update(self) -> np.ndarray:
         cfg = self.cfg
         idx = np.floor(self.sample.uniform(cfg.batch_size) * self.replay.size).astype(np.int64)
         s, a, r, s2, term = self.replay.gather(idx)
-        obs_s = self.obs[torch.from_numpy(s.astype(np.int64))]
-        obs_s2 = self.obs[torch.from_numpy(s2.astype(np.int64))]
+        s_t, s2_t = torch.from_numpy(s.astype(np.int64)), torch.from_numpy(s2.astype(np.int64))
         a_t = torch.from_numpy(a.astype(np.int64))
+        fwd = None
         with torch.no_grad():
-            q2_target = self._target_values(s2, obs_s2)
+            q2_target = self._target_values(s2)
+            if cfg.algo == "ddqn" and cfg.head == "action-out":
+                # One forward pass over s and s' (the same numbers as two): Q(s', ·) for the
+                # argmax, the s rows kept for the TD backward pass.
+                fwd = forward(self.online, self.net_inputs(torch.cat([s_t, s2_t], 1)))
+                a2 = fwd[1][:, s_t.shape[1]:].argmax(-1, keepdim=True)
+            elif cfg.algo == "ddqn":
+                a2 = q_all(self.online, cfg.head, self.net_inputs(s2_t)).argmax(-1, keepdim=True)
             if cfg.algo == "ddqn":
-                a2 = q_all(self.online, cfg.head, obs_s2).argmax(-1, keepdim=True)
                 v2 = q2_target.gather(2, a2)[:, :, 0]
             else:
                 v2 = q2_target.max(-1).values
             y = torch.from_numpy(r) + cfg.gamma * (1.0 - torch.from_numpy(term.astype(np.float32))) * v2
-            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, obs_s, a_t), a_t, y, cfg.loss)
+            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, self.net_inputs(s_t), a_t), a_t, y,
+                                        cfg.loss, fwd)
         for p, g in zip(self.online, grads):
             p.grad = g
         if cfg.max_grad_norm is not None:
@@ -239,7 +257,7 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
             active = de < E
             eps = cfg.epsilon(de)
             with torch.no_grad():
-                q = q_all(self.online, cfg.head, self.obs[torch.from_numpy(state)][:, None, :])
+                q = q_all(self.online, cfg.head, self.net_inputs(torch.from_numpy(state)[:, None]))
             act = epsilon_greedy(self.explore, eps, q[:, 0, :].argmax(-1).numpy())
             st = self.env.step(act)
             self.replay.add(st.prev_state, act, st.reward, st.next_state, st.terminated)
