@@ -36,7 +36,7 @@ from .learned_types import Checkpointing
 from .executors import WORKER_DIED, Done, Running, Work, error_records, init_worker, sigint_ignored
 
 INSTALL_HINT = "--executor dask needs the optional 'distributed' package: pip install -e '.[cluster]' (or pip install distributed)"
-_CLOSE_TIMEOUT_S = 10
+_CLOSE_TIMEOUT_S = 30
 _FETCH_TIMEOUT_S = 20   # a cell's records are at most a few MB
 
 
@@ -141,11 +141,18 @@ class DaskExecutor:
 
 
 def _close(client: Any, cluster: Any) -> None:
+    """Close the client and the local cluster. Every result is stored by now, so a shutdown slower
+    than the timeout (a loaded machine: the suite once timed out at 10 s with two other training
+    processes on the two cores) is reported, not raised."""
     try:
         client.close(timeout=_CLOSE_TIMEOUT_S)
     finally:
         if cluster is not None:
-            cluster.close(timeout=_CLOSE_TIMEOUT_S)
+            try:
+                cluster.close(timeout=_CLOSE_TIMEOUT_S)
+            except TimeoutError:
+                logging.getLogger(__name__).warning("the local Dask cluster did not shut down within %d s",
+                                                    _CLOSE_TIMEOUT_S)
 
 
 def dask_setup(worker: Any) -> None:

@@ -63,6 +63,24 @@ def test_losses_and_gradients_match_plain_modules(shape, split, stored, lam):
                 assert torch.allclose(got, want, rtol=1e-4, atol=1e-6), (name, (got - want).abs().max())
 
 
+def test_feed_forward_target_actor_on_the_next_observations_only_gives_the_same_bits():
+    """Feed-forward: μ' runs on o_1 … o_T only; the critic target is bit for bit the one from
+    running μ' over o_0 … o_T and dropping step 0 (each row of a batched product is its own)."""
+    from learned.ddpg.nets import critic_head
+
+    m, b, t = 3, 50, 1
+    online = init_nets(FF, [1, 2, 3], [4, 5, 6])
+    target = init_nets(FF, [7, 8, 9], [10, 11, 12])
+    obs, act, rew, term, train = _batch(m, b, t, FF.obs_dim, 4)
+    lc, _ = ddpg_losses(*online, *target, FF, obs, act, rew, term, train, 0.95)
+    with torch.no_grad():
+        a_all = actor(target[0], FF, obs)[0]
+        y = rew + 0.95 * (1.0 - term) * critic_head(target[1], FF, obs[:, :, 1:], a_all[:, :, 1:])
+        q = critic_head(online[1], FF, obs[:, :, :t], act)
+        want = (train * (q - y) ** 2).sum(dim=(1, 2)) / train.sum(dim=(1, 2)).clamp(min=1.0)
+    assert lc.detach().numpy().tobytes() == want.numpy().tobytes()
+
+
 def _n_step_loop(rew, term, train, q_next, gamma, n):
     """n-step targets written as a plain loop over every agent, sequence and trained step."""
     y = torch.zeros_like(rew)

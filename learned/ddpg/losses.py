@@ -113,9 +113,14 @@ def actor_critic_losses(online_actor: Net, online_critic: Net, target_actor: Net
     a_state, c_state = states
     t = act.shape[2]
     with torch.no_grad():
-        a_next = unroll(lambda o, s, n: policy(target_actor, shape, o, s, n), obs, a_state, 0, noise[0])
+        if shape.lstm:
+            a_next = unroll(lambda o, s, n: policy(target_actor, shape, o, s, n), obs, a_state, 0, noise[0])[:, :, 1:]
+        else:
+            # Feed-forward: μ'(o_{t+1}) needs only o_1 … o_T (the rows are computed independently:
+            # the same numbers as over o_0 … o_T, a third less target work).
+            a_next = policy(target_actor, shape, obs[:, :, 1:], None, _cut(noise[0], 1, None))[0]
         z_t = unroll(lambda o, s, n: critic_history(target_critic, shape, o, s), obs, c_state, 0)
-        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[:, :, 1:, :ACTION_DIM])
+        q_next = critic_head(target_critic, shape, z_t[:, :, 1:], a_next[..., :ACTION_DIM])
         y = rew + gamma * (1.0 - term) * q_next if n_step == 1 else n_step_targets(rew, term, train, q_next, gamma, n_step)
     o = obs[:, :, :t]
     z = unroll(lambda x, s, n: critic_history(online_critic, shape, x, s), o, c_state, split)
