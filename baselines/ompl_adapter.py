@@ -224,7 +224,7 @@ def solve(cw: ContinuousWorld, key: str, *, seed: int, time_s: float | None, max
         conds.append(ob.timedPlannerTerminationCondition(float(time_s)))
     if max_checks is not None:
         cap = int(max_checks)
-        conds.append(ob.PlannerTerminationCondition(lambda: counter[0] + mv.calls >= cap))
+        conds.append(ob.PlannerTerminationCondition(lambda v=mv: counter[0] + v.calls >= cap))
     ptc = conds[0] if len(conds) == 1 else ob.plannerOrTerminationCondition(conds[0], conds[1])
 
     fallbacks0 = cw.exact_fallbacks
