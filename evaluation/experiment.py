@@ -470,6 +470,17 @@ def validate(exp: Experiment) -> Experiment:
     return exp
 
 
+def same_definition(source_a: str | None, hash_a: str | None, source_b: str | None, hash_b: str | None) -> bool:
+    """Whether two stored experiment definitions are one: the same source hash, or the same parsed
+    TOML (a comment or layout change is not a change). The runner and the store merge share it."""
+    if hash_a is not None and hash_a == hash_b:
+        return True
+    try:
+        return tomllib.loads(source_a or "") == tomllib.loads(source_b or "")
+    except tomllib.TOMLDecodeError:
+        return False
+
+
 def check_replaces(exp: Experiment, stored: dict[str, Any] | None, replace: bool) -> None:
     """Refuse to run ``exp`` under a name whose stored definition differs, unless ``replace``.
 
@@ -477,13 +488,9 @@ def check_replaces(exp: Experiment, stored: dict[str, Any] | None, replace: bool
     as parsed TOML, so a comment or layout change is not a change; a changed one would silently
     replace the stored definition and rewrite its report from other runs.
     """
-    if stored is None or replace or stored.get("config_hash") == exp.config_hash:
+    if stored is None or replace:
         return
-    try:
-        same = tomllib.loads(stored.get("source") or "") == tomllib.loads(exp.source)
-    except tomllib.TOMLDecodeError:
-        same = False
-    if not same:
+    if not same_definition(stored.get("source"), stored.get("config_hash"), exp.source, exp.config_hash):
         raise ParameterError(f"experiment {exp.name!r} is stored with another definition (from "
                              f"{stored.get('origin') or 'an unknown source'}); rename it, use another --db, or "
                              f"give --replace to replace the stored definition")

@@ -4,7 +4,9 @@
 is skipped (timing, host, provenance and the producing experiment's name may differ), an error
 row gives way to an ``ok`` row, and a run key whose *results* differ (outcome, lengths,
 trajectory bytes, training counts or the learning curve) is an error naming the run, with nothing
-written. Merging the same inputs twice changes nothing. Inputs are opened read-only (a schema-1
+written. An experiment defined in two stores must be defined alike, compared as parsed TOML as the
+runner compares it (a comment is not a change; the text of its later run is kept). Merging the same
+inputs twice changes nothing. Inputs are opened read-only (a schema-1
 input is read as it is, not migrated), so a merge never modifies them.
 """
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from worldgen.errors import FileFormatError, TrapbenchError
 
 from . import curve_codec
+from .experiment import same_definition
 from .planned import planned_runs
 from .store import _RUN_COLUMNS, Store
 
@@ -102,14 +105,15 @@ def _merge_one(out: Store, src: Store, pattern: str | None, summary: MergeSummar
         raise FileFormatError(src.path, None, f"no experiment matches {pattern!r}")
     for e in exps:
         mine = out.experiment(e["name"])
-        if mine is not None and mine["config_hash"] != e["config_hash"]:
+        if mine is not None and not same_definition(e["source"], e["config_hash"], mine["source"],
+                                                    mine["config_hash"]):
             raise MergeConflict(f"experiment {e['name']!r} differs between {src.path} and {out.path} "
                                 f"(config {e['config_hash']} vs {mine['config_hash']}); nothing merged")
         later = e if mine is None or (e["last_run"] or 0) >= (mine["last_run"] or 0) else mine
         first = min(x["first_run"] for x in (e, mine) if x is not None)
         out.conn.execute(
             "INSERT OR REPLACE INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (e["name"], e["config_hash"], e["source"], later["origin"], first, later["last_run"],
+            (e["name"], later["config_hash"], later["source"], later["origin"], first, later["last_run"],
              json.dumps(later["notes"]), json.dumps(later["world_hashes"], sort_keys=True)))
         if e["name"] not in summary.experiments:
             summary.experiments.append(e["name"])

@@ -77,13 +77,27 @@ def test_conflicting_experiment_definitions_and_self_merge_are_refused(tmp_path:
     a = _store(tmp_path / "a.db", _rec("k1", 0))
     b = tmp_path / "b.db"
     with Store(b) as s:
-        s.put_experiment("e", "h2", EXP + "# changed\n", "e.toml")
+        s.put_experiment("e", "h2", EXP.replace("seeds = 1", "seeds = 2"), "e.toml")
     out = tmp_path / "out.db"
     merge(out, [a])
     with pytest.raises(MergeConflict, match="experiment 'e' differs"):
         merge(out, [b])
     with pytest.raises(Exception, match="cannot be its output"):
         merge(a, [a])
+
+
+def test_a_comment_is_not_a_different_definition(tmp_path: Path) -> None:
+    """As the runner compares definitions: parsed TOML; the later run's text is the one kept."""
+    a = _store(tmp_path / "a.db", _rec("k1", 0))
+    b = tmp_path / "b.db"
+    with Store(b) as s:
+        s.put_experiment("e", "h2", "# a comment\n" + EXP, "e.toml")   # stored after a's, so later
+        s.put_runs([_rec("k2", 1)], "e")
+    out = tmp_path / "out.db"
+    s = merge(out, [a, b])
+    assert s.added == 2 and set(_rows(out)) == {"k1", "k2"}
+    with Store(out, read_only=True) as st:
+        assert (st.experiment("e")["config_hash"], st.experiment("e")["source"]) == ("h2", "# a comment\n" + EXP)
 
 
 @pytest.fixture(scope="module")
