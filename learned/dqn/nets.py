@@ -58,6 +58,12 @@ class HotInput(NamedTuple):
 NetInput = Union[torch.Tensor, HotInput]
 
 
+def _stacked_columns(x: HotInput) -> torch.Tensor:
+    """(M·K, n) row indices of the ones into the agents' weights stacked as (M·width, ·)."""
+    m, k, n = x.cols.shape
+    return (x.cols + (torch.arange(m) * x.width).view(m, 1, 1)).reshape(m * k, n)
+
+
 def first_layer(w: torch.Tensor, b: torch.Tensor, x: NetInput) -> torch.Tensor:
     """``b + x @ w`` for the stacked agents: a matrix product, or for a :class:`HotInput` the sum
     of ``w``'s rows at its ones, then the bias, which are the same numbers (the product's terms at
@@ -65,7 +71,7 @@ def first_layer(w: torch.Tensor, b: torch.Tensor, x: NetInput) -> torch.Tensor:
     if not isinstance(x, HotInput):
         return torch.baddbmm(b, x, w)
     m, k, n = x.cols.shape
-    flat = (x.cols + (torch.arange(m) * x.width).view(m, 1, 1)).reshape(m * k, n)
+    flat = _stacked_columns(x)
     rows = w.reshape(m * x.width, -1)
     h = rows.index_select(0, flat[:, 0])
     for j in range(1, n):
@@ -80,7 +86,7 @@ def first_layer_grad(x: NetInput, g: torch.Tensor) -> torch.Tensor:
     if not isinstance(x, HotInput):
         return torch.bmm(x.transpose(1, 2), g)
     m, k, n = x.cols.shape
-    flat = (x.cols + (torch.arange(m) * x.width).view(m, 1, 1)).reshape(m * k, n)
+    flat = _stacked_columns(x)
     out = torch.zeros(m * x.width, g.shape[-1])
     gf = g.reshape(m * k, -1)
     for j in range(n):
