@@ -176,8 +176,9 @@ class BatchedDQNTrainer(Resumable, LockstepTrainer):
             else:
                 v2 = q2_target.max(-1).values
             y = torch.from_numpy(r) + cfg.gamma * (1.0 - torch.from_numpy(term.astype(np.float32))) * v2
-            per_agent, grads = td_grads(self.online, cfg.head, head_input(cfg.head, self.net_inputs(s_t), a_t), a_t, y,
-                                        cfg.loss, fwd)
+            # With the joint pass made, its input (s rows first) is the TD input: no second one.
+            x = fwd[0][0] if fwd is not None else head_input(cfg.head, self.net_inputs(s_t), a_t)
+            per_agent, grads = td_grads(self.online, cfg.head, x, a_t, y, cfg.loss, fwd)
         for p, g in zip(self.online, grads):
             p.grad = g
         if cfg.max_grad_norm is not None:
