@@ -10,7 +10,7 @@ from continuous_agents import assert_cli_exits_2, assert_entry_stores_trainer_ro
 from learned.ddpg import DDPGConfig, preset, train_ddpg
 from learned.ddpg.losses import ddpg_losses, n_step_targets
 from learned.ddpg.nets import NetShape, actor, init_nets
-from learned.ddpg.reference import RefActor, RefCritic, ref_losses, stacked_grad, stacked_name
+from learned.ddpg.reference import RefActor, RefCritic, ref_losses, ref_sample, stacked_grad, stacked_name
 from learned.ddpg.replay import SequenceReplay
 from learned.rewards import RewardConfig
 from worldgen.errors import ParameterError
@@ -196,6 +196,29 @@ def test_replay_sequences_stay_in_their_episode():
     b = r.sample(np.full((2, 1), 0.3), "window", 2, burn_in=1)   # agent 0's slot 2: its first episode's last step
     assert b.obs[0, 0, 0, 0] == 20 and b.mask[0, 0].tolist() == [True, False, False]
     assert b.train[0, 0].tolist() == [False, False, False]   # a stored state, not fresh: burn-in is not trained
+
+
+@pytest.mark.parametrize("mode,length,burn_in", [("window", 1, 0), ("window", 3, 2), ("episode", 9, 0)])
+def test_replay_sample_matches_fancy_indexing(mode, length, burn_in):
+    rng = np.random.default_rng(3)
+    m, d, h = 3, 4, 2
+    r = SequenceReplay(m, 40, d, state_width=h, initial=4)   # grows, then wraps its ring
+    for _ in range(70):
+        done = rng.random(m) < 0.15
+        r.add(rng.random((m, d), dtype=np.float32), rng.random((m, 2)) * 2 - 1, rng.standard_normal(m),
+              done & (rng.random(m) < 0.5), done, rng.random((m, d), dtype=np.float32),
+              rng.random((m, 4, h), dtype=np.float32))
+        if _ in (20, 69):
+            u = rng.random((m, 6))
+            got = r.sample(u, mode, length, burn_in)
+            want = ref_sample(r, u, mode, length, burn_in)
+            for name in ("obs", "act", "rew", "term", "mask", "train", "state"):
+                g, w = getattr(got, name), getattr(want, name)
+                if w is None:
+                    assert g is None, name
+                else:
+                    assert g.shape == w.shape and g.dtype == w.dtype and np.array_equal(g, w), name
+    assert r.allocated == 40 and int(r.pos.max()) > 40
 
 
 @pytest.mark.parametrize("name", ["cpu", "cpu-recurrent"])

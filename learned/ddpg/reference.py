@@ -1,14 +1,17 @@
 """A plain per-agent DDPG: nn.Linear / nn.LSTM modules holding one agent's weights, and its losses
 written out from Algorithm 3 (misprints corrected) — the reference the batched trainer is tested
-against (tests/test_ddpg.py) and timed against (benchmarks/ddpg.py)."""
+against (tests/test_ddpg.py) and timed against (benchmarks/ddpg.py); and the replay's sampling
+with plain fancy indexing (:func:`ref_sample`)."""
 from __future__ import annotations
 
 from typing import Any, Callable
 
+import numpy as np
 import torch
 from torch import nn
 
 from .nets import Net, NetShape, gate_order
+from .replay import SequenceBatch, SequenceReplay
 
 
 def _linear(net: Net, name: str, k: int) -> nn.Linear:
@@ -132,3 +135,31 @@ def stacked_grad(name: str, grad: torch.Tensor) -> torch.Tensor:
     if name.startswith("lstm."):
         g = g[:, gate_order(g.shape[1] // 4)]
     return g
+
+
+def ref_sample(r: SequenceReplay, u: np.ndarray, mode: str, length: int, burn_in: int = 0) -> SequenceBatch:
+    """:meth:`SequenceReplay.sample` written with plain (rows, slots) fancy indexing: the reference its
+    flat gathers are tested (tests/test_ddpg.py) and timed (benchmarks/replay.py) against."""
+    a = r.allocated
+    rows = np.arange(r.agents)[:, None]
+    slot = np.floor(u * r.size[:, None]).astype(np.int64)
+    slot = np.where(r.valid[rows, slot] == 1, slot, (slot - 1) % a)
+    ep = r.ep[rows, slot]
+    start = (slot - r.t[rows, slot]) % a if mode == "episode" else slot
+    steps = int(length) if mode == "episode" else int(length) + int(burn_in)
+    offset = np.arange(steps + 1)
+    idx = (start[:, :, None] + offset) % a
+    newest = ((r.pos[:, None] - 1) % a - start) % a
+    r3 = rows[:, :, None]
+    same = (r.ep[r3, idx] == ep[:, :, None]) & (offset <= newest[:, :, None])
+    mask = same[:, :, :-1] & (r.valid[r3, idx[:, :, :-1]] == 1)
+    if mode == "episode":
+        last = int(np.flatnonzero(mask.any(axis=(0, 1))).max()) + 1 if mask.any() else 1
+        idx, mask = idx[:, :, : last + 1], mask[:, :, :last]
+        train = mask
+    else:
+        train = mask & ((r.t[rows, start] == 0)[:, :, None] | (np.arange(steps) >= burn_in))
+    ti = idx[:, :, :-1]
+    state = r.state[rows, start] if (r.state is not None and mode == "window") else None
+    return SequenceBatch(r.obs[r3, idx], r.act[r3, ti], r.rew[r3, ti], r.term[r3, ti].astype(np.float32),
+                         mask, train, state)

@@ -139,12 +139,12 @@ class SequenceReplay:
         """Sequences from uniform draws ``u`` (M, B) in [0, 1) (module docstring). ``length``: the
         longest episode (episode mode, trimmed to the longest drawn) or the trained window."""
         a = self.allocated
-        rows = np.arange(self.agents)[:, None]
+        base = np.arange(self.agents, dtype=np.int64)[:, None] * a      # flat index of each row's slot 0
         slot = np.floor(u * self.size[:, None]).astype(np.int64)
-        slot = np.where(self.valid[rows, slot] == 1, slot, (slot - 1) % a)
-        ep = self.ep[rows, slot]
+        slot = np.where(_take(self.valid, base + slot) == 1, slot, (slot - 1) % a)
+        ep = _take(self.ep, base + slot)
         if mode == "episode":
-            start = (slot - self.t[rows, slot]) % a
+            start = (slot - _take(self.t, base + slot)) % a
             steps = int(length)
         else:
             start = slot
@@ -152,17 +152,24 @@ class SequenceReplay:
         offset = np.arange(steps + 1)
         idx = (start[:, :, None] + offset) % a                                 # (M, B, steps + 1)
         newest = ((self.pos[:, None] - 1) % a - start) % a                     # slots after start written
-        same = (self.ep[rows[:, :, None], idx] == ep[:, :, None]) & (offset <= newest[:, :, None])
-        mask = same[:, :, :-1] & (self.valid[rows[:, :, None], idx[:, :, :-1]] == 1)
+        flat = base[:, :, None] + idx
+        ti = flat[:, :, :-1]
+        same = (_take(self.ep, flat) == ep[:, :, None]) & (offset <= newest[:, :, None])
+        mask = same[:, :, :-1] & (_take(self.valid, ti) == 1)
         if mode == "episode":
             last = int(np.flatnonzero(mask.any(axis=(0, 1))).max()) + 1 if mask.any() else 1
-            idx, mask = idx[:, :, : last + 1], mask[:, :, :last]
+            flat, mask = flat[:, :, : last + 1], mask[:, :, :last]
+            ti = flat[:, :, :-1]
             train = mask
         else:
-            fresh = (self.t[rows, start] == 0)[:, :, None]
+            fresh = (_take(self.t, base + start) == 0)[:, :, None]
             train = mask & (fresh | (np.arange(steps) >= burn_in))
-        r3 = rows[:, :, None]
-        ti = idx[:, :, :-1]
-        state = self.state[rows, start] if (self.state is not None and mode == "window") else None
-        return SequenceBatch(self.obs[r3, idx], self.act[r3, ti], self.rew[r3, ti], self.term[r3, ti].astype(np.float32),
-                             mask, train, state)
+        state = _take(self.state, base + start) if (self.state is not None and mode == "window") else None
+        return SequenceBatch(_take(self.obs, flat), _take(self.act, ti), _take(self.rew, ti),
+                             _take(self.term, ti).astype(np.float32), mask, train, state)
+
+
+def _take(arr: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """``arr[k, j]`` at flat indices ``k · slots + j`` of a C-contiguous (M, slots, …) array, with
+    the index's shape: the same elements as the (rows, slots) fancy index, several times faster."""
+    return arr.reshape((-1,) + arr.shape[2:]).take(flat, axis=0)
