@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import fields
 
 import numpy as np
 
 from learned.ddpg.reference import ref_sample
-from learned.ddpg.replay import SequenceReplay
+from learned.ddpg.replay import SequenceBatch, SequenceReplay
 
 
 def filled(agents: int, slots: int, obs_dim: int, seed: int = 0) -> SequenceReplay:
@@ -42,21 +43,23 @@ def main() -> None:
     r = filled(args.agents, args.slots, args.obs_dim)
     rng = np.random.default_rng(1)
     u = rng.random((args.agents, args.batch))
-    got, want = r.sample(u, "window", args.window), ref_sample(r, u, "window", args.window)
-    same = all(np.array_equal(getattr(got, k), getattr(want, k)) for k in ("obs", "act", "rew", "term", "mask", "train"))
+    samplers = {"fancy indexing (reference)": lambda d: ref_sample(r, d, "window", args.window),
+                "flat gathers (SequenceReplay.sample)": lambda d: r.sample(d, "window", args.window)}
+    got, want = (fn(u) for fn in samplers.values())
+    same = all(np.array_equal(getattr(got, f.name), getattr(want, f.name)) for f in fields(SequenceBatch))
     print(f"{args.agents} agents x {r.size.min()}-{r.size.max()} stored slots, {args.batch} sequences of "
           f"{args.window} per sample; same batch as the reference: {same}")
     best: dict[str, float] = {}
     for rep in range(args.repeat):
-        for name, fn in (("fancy indexing (reference)", ref_sample), ("flat gathers (SequenceReplay.sample)", None)):
+        for name, fn in samplers.items():
             draws = [rng.random((args.agents, args.batch)) for _ in range(args.calls)]
             t = time.perf_counter()
             for d in draws:
-                fn(r, d, "window", args.window) if fn else r.sample(d, "window", args.window)
+                fn(d)
             ms = (time.perf_counter() - t) / args.calls * 1e3
             best[name] = min(best.get(name, np.inf), ms)
             print(f"  repeat {rep}: {name}: {ms:.3f} ms per sample")
-    ref, fast = best["fancy indexing (reference)"], best["flat gathers (SequenceReplay.sample)"]
+    ref, fast = best.values()
     print(f"best of {args.repeat}: reference {ref:.3f} ms, SequenceReplay.sample {fast:.3f} ms, {ref / fast:.2f}x")
 
 

@@ -2,6 +2,8 @@
 independence from their batch-mates, determinism, the replay's sequences and bad configs."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -11,7 +13,7 @@ from learned.ddpg import DDPGConfig, preset, train_ddpg
 from learned.ddpg.losses import ddpg_losses, n_step_targets
 from learned.ddpg.nets import NetShape, actor, init_nets
 from learned.ddpg.reference import RefActor, RefCritic, ref_losses, ref_sample, stacked_grad, stacked_name
-from learned.ddpg.replay import SequenceReplay
+from learned.ddpg.replay import SequenceBatch, SequenceReplay
 from learned.rewards import RewardConfig
 from worldgen.errors import ParameterError
 
@@ -203,16 +205,16 @@ def test_replay_sample_matches_fancy_indexing(mode, length, burn_in):
     rng = np.random.default_rng(3)
     m, d, h = 3, 4, 2
     r = SequenceReplay(m, 40, d, state_width=h, initial=4)   # grows, then wraps its ring
-    for _ in range(70):
+    for step in range(70):
         done = rng.random(m) < 0.15
         r.add(rng.random((m, d), dtype=np.float32), rng.random((m, 2)) * 2 - 1, rng.standard_normal(m),
               done & (rng.random(m) < 0.5), done, rng.random((m, d), dtype=np.float32),
               rng.random((m, 4, h), dtype=np.float32))
-        if _ in (20, 69):
+        if step in (20, 69):
             u = rng.random((m, 6))
             got = r.sample(u, mode, length, burn_in)
             want = ref_sample(r, u, mode, length, burn_in)
-            for name in ("obs", "act", "rew", "term", "mask", "train", "state"):
+            for name in (f.name for f in dataclasses.fields(SequenceBatch)):
                 g, w = getattr(got, name), getattr(want, name)
                 if w is None:
                     assert g is None, name
